@@ -1,0 +1,547 @@
+"""The simulated HSR: the basic motion library moving the robot through MuJoCo physics.
+
+Every motion is planned as Cartesian waypoints for the grasp site, solved by the
+whole-body IK (base x, y, yaw + lift + arm), timed by the joint velocity limits and
+tracked by the joint position servos; objects move only through contact.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
+from llmhrc.core.catalog import APPLIANCES, TABLE_HEIGHT, Kind, kind_of
+from llmhrc.core.geometry import axis_angle, rot_z
+from llmhrc.robot.base import CameraFrame
+from llmhrc.robot.sim import hsr_model, kitchen
+from llmhrc.robot.sim.camera import HeadCamera
+from llmhrc.robot.sim.ik import WholeBodyIK
+from llmhrc.robot.sim.world import World
+from llmhrc.robot.targets import Held, Target, facing, hand_rotation, resolve
+
+CONTROL_DT = 0.01  # servo set-points are updated at 100 Hz
+STEPS_PER_TICK = 5  # of the 2 ms physics step
+WORKSPACE = ((-3.0, 3.0), (-3.0, 3.0), (0.05, 1.45))  # grasp-site limits, metres
+GRIPPER_COMMANDS = ("open", "close", "close_low")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Settings of the simulated robot.
+
+    Attributes:
+        speed: fraction of the joint velocity limits used by motions.
+        weld_fallback: attach grasped objects with a weld constraint (off: friction only).
+        render_hz: rate at which ``on_frame`` callbacks get a camera frame while moving.
+    """
+
+    speed: float = 0.7
+    weld_fallback: bool = False
+    render_hz: float = 10.0
+
+
+class SimHSR:
+    """A simulated Toyota HSR in a randomised kitchen.
+
+    Args:
+        spec: the scene; see ``kitchen.generate``.
+        config: robot settings.
+    """
+
+    def __init__(self, spec: kitchen.SceneSpec, config: SimConfig | None = None) -> None:
+        self.config = config or SimConfig()
+        self.world = World(spec)
+        self.ik = WholeBodyIK(kitchen.BASE_X_MAX)
+        self.held: Held | None = None
+        self._held_body: int | None = None
+        self._grasp_candidate: Target | None = None
+        self.stop_event = threading.Event()
+        self.on_frame: list[Callable[[CameraFrame], None]] = []
+        self.on_tick: list[Callable[[], None]] = []
+        self._camera: HeadCamera | None = None
+        self._render_every = max(1, round(1.0 / (self.config.render_hz * CONTROL_DT)))
+        self._tick = 0
+        self.sim_time_moving = 0.0
+        self.settle(0.3)
+
+    @staticmethod
+    def from_seed(seed: int, **kwargs: object) -> SimHSR:
+        return SimHSR(kitchen.generate(seed, **kwargs))  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def model(self):  # noqa: ANN201 - mujoco types
+        return self.world.model
+
+    @property
+    def data(self):  # noqa: ANN201
+        return self.world.data
+
+    @property
+    def time(self) -> float:
+        return float(self.world.data.time)
+
+    def q(self) -> np.ndarray:
+        """Current joint values of the IK joints."""
+        return self.world.data.qpos[self.world.ik_qadr].copy()
+
+    def end_effector_pose(self) -> Pose:
+        s = self.world.data.site("grasp_site")
+        return Pose.from_matrix(s.xpos, s.xmat.reshape(3, 3))
+
+    def base_pose(self) -> tuple[float, float, float]:
+        return self.world.base_pose()
+
+    def gripper_width(self) -> float:
+        return 2.0 * self.world.joint("hand_l_finger")
+
+    @property
+    def camera(self) -> HeadCamera:
+        if self._camera is None:
+            self._camera = HeadCamera(self.world.model)
+        return self._camera
+
+    def camera_frame(self, *, segmentation: bool = False) -> CameraFrame:
+        return self.camera.frame(self.world.data, segmentation=segmentation)
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
+    def __enter__(self) -> SimHSR:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ low level
+
+    def _advance(self) -> None:
+        self.world.step(STEPS_PER_TICK)
+        self._tick += 1
+        for cb in self.on_tick:
+            cb()
+        if self.on_frame and self._tick % self._render_every == 0:
+            frame = self.camera_frame()
+            for cb in self.on_frame:
+                cb(frame)
+
+    def settle(self, seconds: float) -> None:
+        for _ in range(int(round(seconds / CONTROL_DT))):
+            self._advance()
+
+    def _set_arm_targets(self, q: np.ndarray) -> None:
+        d = self.world.data
+        d.ctrl[self.world.ik_act] = q
+        d.ctrl[self.world.act["torso_lift"]] = 0.5 * q[3]
+
+    def _holding_ok(self) -> bool:
+        if self._held_body is None:
+            return True
+        touched = self.world.finger_contacts()
+        return sum(self._held_body in s for s in touched.values()) >= 1
+
+    def _track(self, path: Sequence[np.ndarray], speed: float | None = None, *,
+               check_grasp: bool = True, settle: float = 0.25) -> MotionResult:
+        """Drive the servos through joint waypoints; time-parametrised by velocity limits."""
+        speed = speed or self.config.speed
+        vmax = np.array([hsr_model.JOINTS[n].velocity for n in hsr_model.IK_JOINTS]) * speed
+        t0 = self.time
+        q_prev = self.world.data.ctrl[self.world.ik_act].copy()
+        lost_for = 0.0
+        for q_next in path:
+            q_next = np.asarray(q_next, dtype=float)
+            dur = max(float(np.max(np.abs(q_next - q_prev) / vmax)), CONTROL_DT)
+            n = max(1, int(np.ceil(dur / CONTROL_DT)))
+            for k in range(1, n + 1):
+                if self.stop_event.is_set():
+                    self._hold_still()
+                    return MotionResult.failed(Failure.STOPPED, "stopped on request", self.time - t0)
+                s = k / n
+                s = s * s * (3 - 2 * s) if len(path) == 1 else s
+                self._set_arm_targets(q_prev + (q_next - q_prev) * s)
+                self._advance()
+                if check_grasp and not self._holding_ok():
+                    lost_for += CONTROL_DT
+                    if lost_for > 0.15:
+                        name = self.held.name if self.held else "object"
+                        self._release_tracking()
+                        self._hold_still()
+                        return MotionResult.failed(Failure.GRASP_LOST, f"{name} slipped out of the gripper",
+                                                   self.time - t0)
+                else:
+                    lost_for = 0.0
+            q_prev = q_next
+        self.settle(settle)
+        self.sim_time_moving += self.time - t0
+        return MotionResult.success(duration=self.time - t0)
+
+    def _hold_still(self) -> None:
+        self._set_arm_targets(self.q())
+
+    def _release_tracking(self) -> None:
+        self.held = None
+        self._held_body = None
+
+    # ------------------------------------------------------------------ planning
+
+    def _plan_cartesian(self, poses: Sequence[Pose], *, base_cost: float | None = None,
+                        base_hint: np.ndarray | None = None, step: float = 0.02,
+                        rot_step: float = 0.08) -> tuple[list[np.ndarray] | None, str]:
+        """IK for a polyline of grasp-site poses, densified; (None, reason) when unreachable."""
+        if base_cost is not None:
+            self.ik.posture.cost[:3] = [base_cost, base_cost, base_cost * 0.5]
+        else:
+            self.ik.posture.cost[:3] = [0.05, 0.05, 0.025]
+        q = self.q()
+        base0 = q[:3].copy()
+        prev = self.end_effector_pose()
+        waypoints: list[Pose] = []
+        for goal in poses:
+            p = goal.p
+            for axis, (lo, hi) in enumerate(WORKSPACE):
+                if not lo <= p[axis] <= hi:
+                    return None, f"target {np.round(p, 3).tolist()} is outside the workspace"
+            dist = float(np.linalg.norm(goal.p - prev.p))
+            ang = float(np.arccos(np.clip((np.trace(prev.rotation.T @ goal.rotation) - 1) / 2, -1, 1)))
+            n = max(1, int(np.ceil(max(dist / step, ang / rot_step))))
+            waypoints += [_interpolate(prev, goal, k / n) for k in range(1, n + 1)]
+            prev = goal
+        out: list[np.ndarray] = []
+        for i, wp in enumerate(waypoints):
+            bt = None
+            if base_hint is not None:
+                f = min(1.0, 1.5 * (i + 1) / len(waypoints))
+                bt = base0 + (base_hint - base0) * f
+            sol = self.ik.solve(wp, q, base_target=bt)
+            if not sol.converged():
+                sol = self.ik.solve(wp, sol.q, base_target=bt, max_iters=120)
+            if not sol.converged(0.008, 0.08):
+                return None, (f"no joint solution reaches {np.round(wp.p, 3).tolist()} "
+                              f"(off by {sol.position_error * 1000:.0f} mm, "
+                              f"{np.degrees(sol.orientation_error):.0f} deg)")
+            q = sol.q
+            out.append(q)
+        return out, ""
+
+    def _base_hint(self, target: Pose, approach: np.ndarray) -> np.ndarray:
+        """A comfortable base pose for reaching ``target``: facing it, arm's length away."""
+        a = np.array([approach[0], approach[1], 0.0])
+        a /= np.linalg.norm(a)
+        left = np.array([-a[1], a[0], 0.0])
+        xy = target.p - a * 0.56 - left * 0.078
+        x = min(xy[0], kitchen.BASE_X_MAX)
+        yaw = float(np.arctan2(a[1], a[0]))
+        cur = self.q()[2]
+        yaw = cur + (yaw - cur + np.pi) % (2 * np.pi) - np.pi
+        return np.array([x, xy[1], yaw])
+
+    def _execute_poses(self, poses: Sequence[Pose], *, base_cost: float | None = None,
+                       base_hint: np.ndarray | None = None, speed: float | None = None,
+                       check_grasp: bool = True, what: str = "target") -> MotionResult:
+        path, why = self._plan_cartesian(poses, base_cost=base_cost, base_hint=base_hint)
+        if path is None:
+            return MotionResult.failed(Failure.UNREACHABLE, f"{what}: {why}")
+        res = self._track(path, speed, check_grasp=check_grasp)
+        if not res.ok:
+            return res
+        err = float(np.linalg.norm(self.end_effector_pose().p - poses[-1].p))
+        if err > 0.03:
+            hits = self.world.robot_contacts({self._held_body} if self._held_body is not None else set())
+            if hits:
+                return MotionResult.failed(Failure.COLLISION, f"{what}: blocked by {', '.join(hits)} "
+                                           f"({err * 1000:.0f} mm short)", res.duration)
+            return MotionResult.failed(Failure.TIMEOUT, f"{what}: stopped {err * 1000:.0f} mm short", res.duration)
+        return res
+
+    def _retreat_poses(self, back: float = 0.08, up: float = 0.03) -> list[Pose]:
+        cur = self.end_effector_pose()
+        a = cur.rotation[:, 2].copy()
+        a[2] = 0.0
+        if np.linalg.norm(a) < 1e-6:
+            a = facing(self.base_pose()[2])
+        a /= np.linalg.norm(a)
+        return [Pose.from_matrix(cur.p - a * back + np.array([0, 0, up]), cur.rotation)]
+
+    # ------------------------------------------------------------------ the basic library
+
+    def move_to_position(self, target: Pose | str, scene: Scene | None = None) -> MotionResult:
+        """Move the grasp site to a pose, an object (``apple``), ``X_above``, ``X_inside`` or ``init``."""
+        if isinstance(target, str) and target == "init":
+            return self.go_home()
+        if isinstance(target, Pose):
+            tgt = Target(target, target.rotation[:, 2], 0.08, None)
+        else:
+            if scene is None:
+                raise InvalidArgumentError(f"move_to_position({target!r}) needs a scene to resolve the name")
+            tgt = resolve(target, scene, held=self.held, workspace_yaw=0.0)
+        what = target if isinstance(target, str) else "pose"
+        goal = tgt.pose
+        pre = Pose(tuple(goal.p - tgt.approach * tgt.approach_distance), goal.quaternion)  # type: ignore[arg-type]
+        hint = self._base_hint(goal, tgt.approach)
+        t0 = self.time
+        retreat = self._retreat_poses(back=0.06, up=0.0)
+        res = self._execute_poses(retreat, base_cost=0.5, what=f"{what} (retreat)")
+        if not res.ok and res.failure is not Failure.TIMEOUT:
+            return res
+        if np.linalg.norm(hint[:2] - self.q()[:2]) > 0.25:
+            res = self._drive_base(hint)
+            if not res.ok:
+                return res
+        # lift clear of the clutter (with what is held) before travelling, come down in front of the goal
+        cur = self.end_effector_pose()
+        clear_z = max(cur.p[2], pre.p[2]) + 0.03
+        if self.held is not None and scene is not None:
+            clear_z = max(clear_z, self._clutter_top(scene) + self.held.grasp_height + 0.03)
+        up = Pose((cur.p[0], cur.p[1], clear_z), cur.quaternion)
+        over = Pose((pre.p[0], pre.p[1], clear_z), goal.quaternion)
+        res = self._execute_poses([up, over, pre, goal], base_hint=hint, what=what)
+        if res.ok and tgt.obj is not None:
+            self._grasp_candidate = tgt
+        return MotionResult(res.ok, res.failure, res.detail, self.time - t0)
+
+    def _clutter_top(self, scene: Scene) -> float:
+        """Highest top of the free objects on the table, except the one held."""
+        tops = [o.position[2] + o.size[2] / 2 for o in scene.objects
+                if kind_of(o.cls) in (Kind.GRASPABLE, Kind.CONTAINER) and (self.held is None or o.name != self.held.name)]
+        return max(tops, default=TABLE_HEIGHT)
+
+    def _drive_base(self, base: np.ndarray) -> MotionResult:
+        """Drive the base to (x, y, yaw) with the arm held as it is: back off, across, then in.
+
+        Travelling along the table at the standoff line keeps the hand clear of open doors.
+        """
+        q = self.q()
+        legs = []
+        if abs(base[1] - q[1]) > 0.25 and q[0] > kitchen.STANDOFF_X:
+            legs.append(np.r_[kitchen.STANDOFF_X, q[1:3], q[3:]])
+        legs.append(np.r_[min(q[0], kitchen.STANDOFF_X), base[1:3], q[3:]])
+        legs.append(np.r_[base, q[3:]])
+        return self._track(legs)
+
+    def go_home(self) -> MotionResult:
+        """``init``: back away, park the base at the standoff line and fold the arm."""
+        t0 = self.time
+        res = self._execute_poses(self._retreat_poses(), what="init (retreat)", base_cost=0.5)
+        if not res.ok and res.failure is not Failure.TIMEOUT:
+            return res
+        q = self.q()
+        home = q.copy()
+        home[0] = min(q[0], kitchen.STANDOFF_X)
+        for i, n in enumerate(hsr_model.IK_JOINTS[3:], start=3):
+            home[i] = hsr_model.HOME[n]
+        if self.held is not None:  # raise the lift so what is held clears the table
+            need = TABLE_HEIGHT + 0.04 + self.held.grasp_height - self.ik.forward(home).p[2]
+            home[3] = float(np.clip(home[3] + max(0.0, need), 0.0, hsr_model.JOINTS["arm_lift"].upper))
+        res = self._track([home])
+        if not res.ok:
+            return res
+        return MotionResult.success("home", self.time - t0)
+
+    def gripper_control(self, command: str | float) -> MotionResult:
+        """``open``, ``close`` (25 N), ``close_low`` (8 N, for fragile things) or a width in metres."""
+        w = self.world
+        m = w.model
+        act = w.act["gripper"]
+        if isinstance(command, str):
+            if command not in GRIPPER_COMMANDS:
+                raise InvalidArgumentError(
+                    f"gripper_control({command!r}): use one of {', '.join(GRIPPER_COMMANDS)} or a width in metres (0 to 0.13)"
+                )
+        elif not 0.0 <= float(command) <= 2 * hsr_model.FINGER_MAX:
+            raise InvalidArgumentError(f"gripper_control({command}): width must be between 0 and 0.13 m")
+        t0 = self.time
+        force = 8.0 if command == "close_low" else 25.0
+        m.actuator_forcerange[act] = (-force, force)
+        if command == "open":
+            w.data.ctrl[act] = hsr_model.FINGER_MAX
+            self.settle(0.5)
+            self._release_tracking()
+            self._grasp_candidate = None
+            return MotionResult.success("open", self.time - t0)
+        target = 0.0 if isinstance(command, str) else float(command) / 2.0
+        w.data.ctrl[act] = target
+        self.settle(0.6)
+        touched = w.finger_contacts()
+        both = set.intersection(*touched.values()) if touched else set()
+        if isinstance(command, str) and not both:
+            if self.gripper_width() < 0.004:
+                return MotionResult.failed(Failure.GRASP_MISSED, "gripper closed on nothing", self.time - t0)
+            return MotionResult.success(f"closed to {self.gripper_width() * 1000:.0f} mm", self.time - t0)
+        if both:
+            body = next(iter(both))
+            name = m.body(body).name
+            if name in w.spec.objects:
+                cand = self._grasp_candidate
+                site_z = self.end_effector_pose().p[2]
+                bottom = float(w.body_pos(name)[2])
+                self.held = Held(name, w.spec.objects[name].cls, float(site_z - bottom))
+                self._held_body = body
+                if cand is not None and cand.obj is not None and cand.obj.name != name:
+                    detail = f"holding {name} (aimed at {cand.obj.name})"
+                else:
+                    detail = f"holding {name}"
+                return MotionResult.success(detail, self.time - t0)
+            return MotionResult.success(f"gripping {name}", self.time - t0)
+        return MotionResult.success(f"width {self.gripper_width() * 1000:.0f} mm", self.time - t0)
+
+    def base_cycle_move(self, radius: float, angle: float = 90.0) -> MotionResult:
+        """Swing the gripped handle on a circle about a vertical axis ``radius`` away.
+
+        A positive ``angle`` (degrees) has the hinge on the left of the hand, as seen by
+        the robot, and swings the handle towards the robot: a door with a vertical axis
+        opens. The base moves on the circle with the hand (whole-body IK, low base cost).
+        """
+        if not 0.05 <= radius <= 1.0:
+            raise InvalidArgumentError(f"base_cycle_move: radius {radius} m is not a door's (0.05 to 1.0 m)")
+        if not 1.0 <= abs(angle) <= 120.0:
+            raise InvalidArgumentError(f"base_cycle_move: angle {angle} deg must be between 1 and 120 in size")
+        cur = self.end_effector_pose()
+        a = cur.rotation[:, 2].copy()
+        a[2] = 0.0
+        a /= np.linalg.norm(a)
+        left = np.array([-a[1], a[0], 0.0])
+        side = 1.0 if angle > 0 else -1.0
+        center = cur.p + side * radius * left
+        poses = []
+        n = max(2, int(abs(angle) / 3.0))
+        for k in range(1, n + 1):
+            r = rot_z(-side * np.radians(abs(angle)) * k / n)
+            poses.append(Pose.from_matrix(center + r @ (cur.p - center), r @ cur.rotation))
+        return self._execute_poses(poses, base_cost=0.005, speed=0.35, check_grasp=False, what="base_cycle_move")
+
+    def close_move(self, obj: str, scene: Scene | None = None) -> MotionResult:
+        """Push a vertical-axis door shut from its outer face; the sweep follows the door's size."""
+        if scene is None:
+            raise InvalidArgumentError(f"close_move({obj!r}) needs a scene")
+        o = scene.get(obj)
+        try:
+            kind = kind_of(o.cls)
+        except KeyError:
+            kind = None
+        if kind is not Kind.APPLIANCE:
+            raise InvalidArgumentError(f"close_move({obj!r}): {obj} has no door; name an appliance")
+        g = APPLIANCES[o.cls]
+        if g.hinge != "left":
+            return MotionResult.failed(
+                Failure.UNREACHABLE,
+                f"close_move closes doors with a vertical axis; the {o.cls}'s door is hinged at the bottom",
+            )
+        handle = scene.get(f"{obj}_handle")
+        rz = rot_z(o.yaw)
+        hinge = np.array([0.0, g.width / 2.0, 0.0])
+        h_local = rz.T @ (handle.p - o.p)
+        v = h_local[:2] - hinge[:2]
+        v0 = np.array([-g.door_thickness - g.handle_standoff, -g.handle_offset])
+        theta0 = -(np.arctan2(v[1], v[0]) - np.arctan2(v0[1], v0[0]))
+        theta0 = float((theta0 + np.pi) % (2 * np.pi) - np.pi)
+        if theta0 < 0.06:
+            return MotionResult.success("already closed")
+        rc = 0.55 * g.door_width
+        p0 = np.array([-g.door_thickness, g.width / 2.0 - rc, 0.0])
+        n0 = np.array([-1.0, 0.0, 0.0])
+        z = o.p[2] + g.height / 2.0
+
+        def contact(theta: float, out: float) -> Pose:
+            r = rot_z(-theta)
+            pl = hinge + r @ (p0 - hinge)
+            nl = r @ n0
+            p = o.p + rz @ pl
+            n = rz @ nl
+            p = np.array([p[0], p[1], z]) + n * out
+            return Pose.from_matrix(p, hand_rotation(-n))
+
+        press = hsr_model.FINGERTIP_DEPTH - hsr_model.GRASP_SITE_DEPTH - 0.006
+        # go round the door's free edge to its outer face, then press and sweep it shut
+        start = contact(theta0 + 0.08, press + 0.12)
+        r0 = rot_z(-theta0)
+        tip = o.p + rz @ (hinge + r0 @ np.array([-g.door_thickness, -g.door_width, 0.0]))
+        out_n = rz @ (r0 @ n0)
+        front = rz @ n0
+        around = np.array([tip[0], tip[1], z]) + front * 0.15
+        poses = [Pose(tuple(around), start.quaternion), Pose(tuple(around + out_n * 0.17), start.quaternion),  # type: ignore[arg-type]
+                 start, contact(theta0 + 0.04, press + 0.01)]
+        n = max(2, int(np.degrees(theta0) / 3.0))
+        for k in range(1, n + 1):
+            th = theta0 + 0.04 - (theta0 + 0.07) * k / n
+            poses.append(contact(th, press))
+        poses.append(contact(-0.03, press + 0.10))
+        t0 = self.time
+        res = self._execute_poses(self._retreat_poses(0.06, 0.02), base_cost=0.5, what="close_move (retreat)")
+        if not res.ok and res.failure is not Failure.TIMEOUT:
+            return res
+        res = self._execute_poses(poses, base_cost=0.01, speed=0.35, what="close_move")
+        if not res.ok:
+            return res
+        return MotionResult.success(f"pushed {obj} door through {np.degrees(theta0):.0f} deg", self.time - t0)
+
+    def rotate_waist(self, degree: float) -> MotionResult:
+        """Turn the hand about its approach axis by ``degree`` (positive: clockwise as the robot sees it)."""
+        if not -270.0 <= degree <= 270.0:
+            raise InvalidArgumentError(f"rotate_waist({degree}): turn by -270 to 270 degrees")
+        cur = self.end_effector_pose()
+        a = cur.rotation[:, 2]
+        n = max(2, int(abs(degree) / 5.0))
+        poses = [Pose.from_matrix(cur.p, axis_angle(a, np.radians(degree) * k / n) @ cur.rotation)
+                 for k in range(1, n + 1)]
+        return self._execute_poses(poses, base_cost=0.2, speed=0.4, check_grasp=False, what="rotate_waist")
+
+    def look_at(self, target: Pose | str | tuple[float, float, float], scene: Scene | None = None) -> MotionResult:
+        """Point the head camera at a world point, a pose or a named object."""
+        if isinstance(target, str):
+            if scene is None:
+                raise InvalidArgumentError(f"look_at({target!r}) needs a scene")
+            p = scene.get(target).p
+        elif isinstance(target, Pose):
+            p = target.p
+        else:
+            p = np.asarray(target, dtype=float)
+        return self._point_head(p)
+
+    def _point_head(self, p: np.ndarray) -> MotionResult:
+        w = self.world
+        head = w.data.body("head_tilt_link").xpos
+        bx, by, byaw = self.base_pose()
+        d = p - head
+        pan = float(np.arctan2(d[1], d[0]) - byaw)
+        pan = (pan + np.pi) % (2 * np.pi) - np.pi
+        tilt = float(np.arctan2(d[2], np.hypot(d[0], d[1])))
+        pj, tj = hsr_model.JOINTS["head_pan"], hsr_model.JOINTS["head_tilt"]
+        if not (pj.lower <= pan <= pj.upper and tj.lower <= tilt <= tj.upper):
+            return MotionResult.failed(Failure.UNREACHABLE, f"head cannot point at {np.round(p, 2).tolist()}")
+        t0 = self.time
+        w.data.ctrl[w.act["head_pan"]] = pan
+        w.data.ctrl[w.act["head_tilt"]] = tilt
+        self.settle(0.6)
+        return MotionResult.success(f"pan {np.degrees(pan):.0f} deg, tilt {np.degrees(tilt):.0f} deg", self.time - t0)
+
+    def head_scan(self, pans_deg: Sequence[float] = (-60.0, -30.0, 0.0, 30.0, 60.0),
+                  tilt_deg: float = -30.0) -> list[CameraFrame]:
+        """Sweep the head across the table and return one RGB-D frame per pan angle."""
+        frames = []
+        w = self.world
+        for pan in pans_deg:
+            w.data.ctrl[w.act["head_pan"]] = np.radians(pan)
+            w.data.ctrl[w.act["head_tilt"]] = np.radians(tilt_deg)
+            self.settle(0.6)
+            frames.append(self.camera_frame())
+        return frames
+
+
+def _interpolate(a: Pose, b: Pose, s: float) -> Pose:
+    p = a.p + (b.p - a.p) * s
+    r_rel = a.rotation.T @ b.rotation
+    ang = float(np.arccos(np.clip((np.trace(r_rel) - 1) / 2, -1, 1)))
+    if ang < 1e-6:
+        return Pose.from_matrix(p, b.rotation)
+    axis = np.array([r_rel[2, 1] - r_rel[1, 2], r_rel[0, 2] - r_rel[2, 0], r_rel[1, 0] - r_rel[0, 1]])
+    if np.linalg.norm(axis) < 1e-9:  # 180 degrees
+        w, v = np.linalg.eigh(r_rel + r_rel.T)
+        axis = v[:, -1]
+    return Pose.from_matrix(p, a.rotation @ axis_angle(axis, ang * s))

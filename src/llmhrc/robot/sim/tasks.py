@@ -1,0 +1,242 @@
+"""The paper's tasks in simulation: scene requirements, the paper's own motion sequence, success.
+
+``reference_sequence`` is the motion-function sequence of the paper's section IV for
+each task, written against the scene's names; ``success`` reads the simulator's true
+state. Door angles are radians (0 = closed); a knob is on past ``KNOB_ON``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from llmhrc.core import MotionCall, Scene, SubTask
+from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, KNOB_ON
+from llmhrc.core.geometry import rot_z
+from llmhrc.robot.sim import kitchen
+from llmhrc.robot.sim.truth import object_center
+from llmhrc.robot.sim.world import World
+
+DOOR_OPEN = 1.2  # ~69 degrees: wide enough to put an apple in
+DOOR_CLOSED = 0.06  # ~3.4 degrees
+OPEN_ANGLE_DEG = 88.0  # how far base_cycle_move swings a door open
+KNOB_TURN_DEG = 90.0
+
+
+def door_angle(world: World, appliance: str) -> float:
+    return world.joint(f"{appliance}_door")
+
+
+def knob_angle(world: World, appliance: str) -> float:
+    return world.joint(f"{appliance}_knob")
+
+
+def door_radius(appliance: str) -> float:
+    """The paper's ``radius_door2axis``: hinge to handle, along the door."""
+    return APPLIANCES[appliance].handle_offset
+
+
+def inside_appliance(world: World, obj: str, appliance: str, margin: float = 0.0) -> bool:
+    """Is ``obj``'s centre inside the appliance's cavity?"""
+    g = APPLIANCES[appliance]
+    c = object_center(world, obj)
+    local = rot_z(-_yaw(world, appliance)) @ (c - world.body_pos(appliance))
+    (x0, x1), (y0, y1), (z0, z1) = g.cavity
+    return x0 - margin <= local[0] <= x1 + margin and y0 - margin <= local[1] <= y1 + margin and z0 - 0.02 <= local[2] <= z1
+
+
+def on_top_of(world: World, obj: str, support: str, *, inside: bool = False) -> bool:
+    """Is ``obj`` resting on (or in) ``support``: within its footprint and just above its floor or top?"""
+    b = world.body_pos(obj)  # bottom centre
+    s = world.body_pos(support)
+    scls = world.spec.objects[support].cls
+    if scls in CONTAINERS:
+        k = CONTAINERS[scls]
+        if inside:  # contained: centre within the walls and below the rim (lying or upright)
+            local = rot_z(-_yaw_body(world, support)) @ (object_center(world, obj) - s)
+            within = abs(local[0]) <= k.radius_x and abs(local[1]) <= k.radius_y
+            return within and local[2] <= k.height + 0.03
+        local = rot_z(-_yaw_body(world, support)) @ (b - s)
+        within = abs(local[0]) <= k.radius_x and abs(local[1]) <= k.radius_y
+        return within and -0.01 <= b[2] - s[2] - k.height <= 0.05
+    g = GRASPABLES[scls]
+    within = float(np.hypot(b[0] - s[0], b[1] - s[1])) <= g.radius * 0.9
+    return within and abs(b[2] - (s[2] + g.height)) <= 0.02
+
+
+def upright(world: World, obj: str, max_tilt_deg: float = 20.0) -> bool:
+    z = world.body_mat(obj)[:, 2]
+    return float(np.degrees(np.arccos(np.clip(z[2], -1, 1)))) <= max_tilt_deg
+
+
+def _yaw(world: World, body: str) -> float:
+    m = world.body_mat(body)
+    return float(np.arctan2(m[1, 0], m[0, 0]))
+
+
+_yaw_body = _yaw
+
+
+@dataclass(frozen=True)
+class SimTask:
+    """One of the paper's tasks.
+
+    Attributes:
+        exclusive: classes the scene holds exactly as many of as ``required`` lists.
+        id: task id, e.g. ``warm_up_apple``.
+        command: the natural-language command a user would give.
+        required: object classes the scene must contain.
+        door_angles: initial door angles.
+        sequence: builds the paper's motion sequence (sub-tasks) for a scene.
+        success: the goal predicate on the simulator's true state; returns (ok, why not).
+        needs_hrc: the basic library cannot do it (the paper's one-shot tasks).
+    """
+
+    id: str
+    command: str
+    required: tuple[str, ...]
+    sequence: Callable[[Scene], list[SubTask]]
+    success: Callable[[World], tuple[bool, str]]
+    door_angles: dict[str, float] = field(default_factory=dict)
+    needs_hrc: bool = False
+    exclusive: tuple[str, ...] = ()
+
+    def scene_spec(self, seed: int) -> kitchen.SceneSpec:
+        """The randomised scene for one trial of this task."""
+        return kitchen.generate(seed, required=self.required, door_angles=self.door_angles,
+                                exclusive=self.exclusive)
+
+
+def _c(name: str, *args: object) -> MotionCall:
+    return MotionCall(name, tuple(args))  # type: ignore[arg-type]
+
+
+def put_sequence(obj: str, dest: str, grip: str = "close") -> list[MotionCall]:
+    """The paper's instructive example: init, object, close, init, destination, open, init."""
+    return [
+        _c("move_to_position", "init"), _c("move_to_position", obj), _c("gripper_control", grip),
+        _c("move_to_position", "init"), _c("move_to_position", dest), _c("gripper_control", "open"),
+        _c("move_to_position", "init"),
+    ]
+
+
+def open_sequence(appliance: str) -> list[MotionCall]:
+    return [
+        _c("move_to_position", f"{appliance}_handle"), _c("gripper_control", "close"),
+        _c("base_cycle_move", door_radius(appliance), OPEN_ANGLE_DEG), _c("gripper_control", "open"),
+        _c("move_to_position", "init"),
+    ]
+
+
+def close_sequence(appliance: str) -> list[MotionCall]:
+    return [_c("close_move", appliance), _c("move_to_position", "init")]
+
+
+def power_on_sequence(appliance: str) -> list[MotionCall]:
+    return [
+        _c("move_to_position", f"{appliance}_knob"), _c("gripper_control", "close"),
+        _c("rotate_waist", KNOB_TURN_DEG), _c("gripper_control", "open"), _c("move_to_position", "init"),
+    ]
+
+
+def _put_stack(scene: Scene) -> list[SubTask]:
+    """Put: the apple onto the plate; Stack: the leftmost-labelled cup onto the next one."""
+    cups = sorted(o.name for o in scene.of_class("cup"))
+    return [
+        SubTask("put the apple on the plate", tuple(put_sequence("apple", "plate_above", "close_low"))),
+        SubTask(f"stack {cups[0]} on {cups[1]}", tuple(put_sequence(cups[0], f"{cups[1]}_above"))),
+    ]
+
+
+def _put_stack_success(world: World) -> tuple[bool, str]:
+    cups = sorted(n for n, p in world.spec.objects.items() if p.cls == "cup")
+    reasons = []
+    for a, b in (("apple", "plate"), (cups[0], cups[1])):
+        if not (on_top_of(world, a, b) and upright(world, a, 30.0)):
+            reasons.append(f"{a} is not on {b}")
+    return not reasons, "; ".join(reasons)
+
+
+def _door_success(appliance: str, want_open: bool) -> Callable[[World], tuple[bool, str]]:
+    def check(world: World) -> tuple[bool, str]:
+        ang = door_angle(world, appliance)
+        ok = ang >= DOOR_OPEN if want_open else ang <= DOOR_CLOSED
+        return ok, "" if ok else f"{appliance} door at {np.degrees(ang):.0f} deg"
+
+    return check
+
+
+def _power_success(appliance: str) -> Callable[[World], tuple[bool, str]]:
+    def check(world: World) -> tuple[bool, str]:
+        ang = knob_angle(world, appliance)
+        ok = ang >= KNOB_ON
+        return ok, "" if ok else f"{appliance} knob at {np.degrees(ang):.0f} deg"
+
+    return check
+
+
+def _warm_up(scene: Scene) -> list[SubTask]:
+    return [
+        SubTask("open the microwave", tuple(open_sequence("microwave"))),
+        SubTask("put the apple into the microwave", tuple(put_sequence("apple", "microwave_inside", "close_low"))),
+        SubTask("close the microwave", tuple(close_sequence("microwave"))),
+        SubTask("power on the microwave", tuple(power_on_sequence("microwave"))),
+    ]
+
+
+def _heat_success(appliance: str) -> Callable[[World], tuple[bool, str]]:
+    def check(world: World) -> tuple[bool, str]:
+        reasons = []
+        if not inside_appliance(world, "apple", appliance):
+            reasons.append(f"apple not in the {appliance}")
+        if door_angle(world, appliance) > DOOR_CLOSED:
+            reasons.append(f"{appliance} door open ({np.degrees(door_angle(world, appliance)):.0f} deg)")
+        if knob_angle(world, appliance) < KNOB_ON:
+            reasons.append(f"{appliance} not powered on")
+        return not reasons, "; ".join(reasons)
+
+    return check
+
+
+CLEAN_CLASSES = ("cup", "bottle", "bottle")
+
+
+def _clean_targets(names: list[str], cls_of: Callable[[str], str]) -> list[str]:
+    return sorted(n for n in names if cls_of(n) in ("cup", "bottle"))
+
+
+def _clean(scene: Scene) -> list[SubTask]:
+    out = []
+    for n in _clean_targets(scene.names(), lambda n: scene.get(n).cls):
+        out.append(SubTask(f"put the {n} in the storage box", tuple(put_sequence(n, "storage_box_inside"))))
+    return out
+
+
+def _clean_success(world: World) -> tuple[bool, str]:
+    names = _clean_targets(list(world.spec.objects), lambda n: world.spec.objects[n].cls)
+    left = [n for n in names if not on_top_of(world, n, "storage_box", inside=True)]
+    return not left, "" if not left else f"still on the table: {', '.join(left)}"
+
+
+TASKS: dict[str, SimTask] = {
+    t.id: t
+    for t in (
+        SimTask("put_stack", "put the apple on the plate and stack the cups", ("apple", "plate", "cup", "cup"),
+                _put_stack, _put_stack_success),
+        SimTask("open_microwave", "open the microwave", (), lambda s: [SubTask("open the microwave", tuple(open_sequence("microwave")))],
+                _door_success("microwave", True)),
+        SimTask("close_microwave", "close the microwave", (), lambda s: [SubTask("close the microwave", tuple(close_sequence("microwave")))],
+                _door_success("microwave", False), door_angles={"microwave": np.radians(OPEN_ANGLE_DEG)}),
+        SimTask("power_on_microwave", "power on the microwave", (), lambda s: [SubTask("power on the microwave", tuple(power_on_sequence("microwave")))],
+                _power_success("microwave")),
+        SimTask("warm_up_apple", "warm up the apple", ("apple",), _warm_up, _heat_success("microwave")),
+        SimTask("clean_table", "clean the table", ("cup", "bottle", "bottle", "storage_box"), _clean, _clean_success,
+                exclusive=("cup", "bottle")),
+        SimTask("open_oven", "open the oven", (), lambda s: [SubTask("open the oven", tuple(open_sequence("oven")))],
+                _door_success("oven", True), needs_hrc=True),
+        SimTask("open_cabinet", "open the cabinet", (), lambda s: [SubTask("open the cabinet", tuple(open_sequence("cabinet")))],
+                _door_success("cabinet", True), needs_hrc=True),
+    )
+}

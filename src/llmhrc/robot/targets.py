@@ -1,0 +1,146 @@
+"""Turn a target name (``apple``, ``plate_above``, ``microwave_handle``) into a grasp-site pose.
+
+This is where the motion functions' knowledge of object kinds lives: objects are
+taken from the side with the hand horizontal; handles and knobs from the front of
+their appliance; ``_above`` places the held object's bottom 10 mm over the target's
+top; ``_inside`` drops it over an open container's rim or sets it down on an
+appliance's cavity floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from llmhrc.core import InvalidArgumentError, Pose, Scene, SceneObject, TargetName
+from llmhrc.core.catalog import APPLIANCES, CONTAINERS, TABLE_HEIGHT, Kind, kind_of
+from llmhrc.core.geometry import rot_z
+
+PLACE_CLEARANCE = 0.010  # the paper's "_above": 10 mm over the target
+HAND_CLEARANCE = 0.04  # lowest grasp height above the support, so the palm clears it
+
+
+@dataclass(frozen=True)
+class Held:
+    """What the gripper holds: the object and how far the grasp point is above its bottom."""
+
+    name: str
+    cls: str
+    grasp_height: float
+
+
+@dataclass(frozen=True)
+class Target:
+    """A resolved motion target.
+
+    Attributes:
+        pose: the grasp-site pose to reach.
+        approach: unit vector the hand travels along for the last ``approach_distance``.
+        approach_distance: length of the straight final approach.
+        obj: the scene object targeted (None for a bare pose).
+    """
+
+    pose: Pose
+    approach: np.ndarray
+    approach_distance: float
+    obj: SceneObject | None = None
+
+
+def hand_rotation(approach: np.ndarray, fingers_vertical: bool = False) -> np.ndarray:
+    """Grasp-site rotation for a horizontal approach; fingers close horizontally by default."""
+    a = np.asarray(approach, dtype=float)
+    a = a / np.linalg.norm(a)
+    up = np.array([0.0, 0.0, 1.0])
+    if fingers_vertical:
+        x = np.cross(up, a)
+        x /= np.linalg.norm(x)
+    else:
+        x = up - a * (a @ up)
+        x /= np.linalg.norm(x)
+    y = np.cross(a, x)
+    return np.column_stack([x, y, a])
+
+
+def facing(yaw: float) -> np.ndarray:
+    return np.array([np.cos(yaw), np.sin(yaw), 0.0])
+
+
+def object_bottom(o: SceneObject) -> float:
+    return float(o.position[2] - o.size[2] / 2.0)
+
+
+def free_spot(container: SceneObject, scene: Scene, held: Held | None) -> tuple[float, float, float]:
+    """The point over an open container farthest from what already lies in it, and the contents' top."""
+    k = CONTAINERS[container.cls]
+    r = 0.04
+    hx, hy = max(0.0, k.radius_x - r - 0.01), max(0.0, k.radius_y - r - 0.01)
+    c = container.p
+    contents = [
+        o for o in scene.objects
+        if o.name != container.name and (held is None or o.name != held.name)
+        and kind_of(o.cls) is Kind.GRASPABLE
+        and abs(o.p[0] - c[0]) <= k.radius_x and abs(o.p[1] - c[1]) <= k.radius_y
+    ]
+    if not contents:
+        return float(c[0]), float(c[1]), 0.0
+    top = max(o.position[2] + o.size[2] / 2 for o in contents)
+    best, best_d = (float(c[0]), float(c[1])), -1.0
+    for fx in np.linspace(-1, 1, 5):
+        for fy in np.linspace(-1, 1, 5):
+            p = np.array([c[0] + fx * hx, c[1] + fy * hy])
+            d = min(float(np.linalg.norm(p - o.p[:2])) for o in contents)
+            if d > best_d + 1e-9:
+                best, best_d = (float(p[0]), float(p[1])), d
+    return best[0], best[1], float(top)
+
+
+def resolve(name: str, scene: Scene, *, held: Held | None, workspace_yaw: float) -> Target:
+    """Resolve ``name`` in ``scene``; raises UnknownObjectError or InvalidArgumentError."""
+    t = TargetName.parse(name)
+    obj = scene.get(t.base)
+    try:
+        kind = kind_of(obj.cls)
+    except KeyError:
+        raise InvalidArgumentError(f"{obj.name!r} is a {obj.cls!r}, which the motion functions cannot target") from None
+    work = facing(workspace_yaw)
+    lift = held.grasp_height if held else 0.0
+
+    if kind in (Kind.HANDLE, Kind.KNOB) or (kind is Kind.APPLIANCE and not t.suffix):
+        if t.suffix:
+            raise InvalidArgumentError(f"{name!r}: a {kind.value} takes no {t.suffix} suffix")
+        part = obj if kind is not Kind.APPLIANCE else scene.get(f"{obj.name}_handle")
+        a = facing(part.yaw)
+        vertical_fingers = part.cls.endswith("_handle") and APPLIANCES[part.cls[: -len("_handle")]].hinge == "bottom"
+        return Target(Pose.from_matrix(part.p, hand_rotation(a, vertical_fingers)), a, 0.10, part)
+
+    if kind is Kind.APPLIANCE:  # _inside / _above of an appliance
+        g = APPLIANCES[obj.cls]
+        a = facing(obj.yaw)
+        if t.suffix == "_above":
+            raise InvalidArgumentError(f"{name!r}: put things inside an appliance ({obj.name}_inside), not on top")
+        (x0, x1), (y0, y1), (z0, _) = g.cavity
+        local = np.array([x0 + 0.45 * (x1 - x0), (y0 + y1) / 2.0, z0 + 0.015 + lift])
+        p = obj.p + rot_z(obj.yaw) @ local
+        return Target(Pose.from_matrix(p, hand_rotation(a)), a, 0.20, obj)
+
+    # free objects and open containers
+    top = object_bottom(obj) + obj.size[2]
+    if t.suffix == "_above":
+        p = np.array([obj.position[0], obj.position[1], top + PLACE_CLEARANCE + lift])
+    elif t.suffix == "_inside":
+        if kind is not Kind.CONTAINER:
+            raise InvalidArgumentError(f"{name!r}: a {obj.cls} has no inside; use {obj.name}_above")
+        rim = object_bottom(obj) + CONTAINERS[obj.cls].height
+        x, y, contents_top = free_spot(obj, scene, held)
+        p = np.array([x, y, max(rim, contents_top) + PLACE_CLEARANCE + lift])
+    else:
+        if kind is Kind.CONTAINER:
+            raise InvalidArgumentError(
+                f"{name!r}: a {obj.cls} is not picked up by the basic library; "
+                f"move objects onto it with {obj.name}_above or {obj.name}_inside"
+            )
+        support = object_bottom(obj) if obj.size[2] > 0 else TABLE_HEIGHT
+        z = max(float(obj.position[2]), support + HAND_CLEARANCE)
+        p = np.array([obj.position[0], obj.position[1], z])
+    return Target(Pose.from_matrix(p, hand_rotation(work)), work, 0.10, obj)
