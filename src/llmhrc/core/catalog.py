@@ -10,16 +10,22 @@ is the middle of the front face's bottom edge.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 
-class Kind(str, Enum):
+class Kind(StrEnum):
     GRASPABLE = "graspable"  # picked from the side: apple, cup, bottle
     CONTAINER = "container"  # open-top: plate, bowl, storage_box
     APPLIANCE = "appliance"  # microwave, oven, cabinet
     HANDLE = "handle"
     KNOB = "knob"
     FIXTURE = "fixture"  # the table
+
+
+DOOR_THICKNESS = 0.02
+HANDLE_STANDOFF = 0.045  # handle axis in front of the door's outer face
+# so every handle's axis stands this far in front of its door's hinge line
+HANDLE_DEPTH = DOOR_THICKNESS + HANDLE_STANDOFF
 
 
 @dataclass(frozen=True)
@@ -48,15 +54,15 @@ class Appliance:
     wall: float
     door_width: float  # vertical hinge: along y; bottom hinge: the door spans this width
     door_height: float
-    door_thickness: float
     hinge: str  # "left" (vertical axis at the viewer's left edge) or "bottom"
     handle_offset: float  # vertical: distance hinge → handle; bottom: height of handle above hinge
-    handle_standoff: float  # handle axis distance in front of the door's outer face
     handle_half_length: float
     has_knob: bool
     knob_height: float  # knob centre height as a fraction of the appliance height
     open_limit: float  # radians
     push_latch: bool = False
+    door_thickness: float = DOOR_THICKNESS
+    handle_standoff: float = HANDLE_STANDOFF
 
     @property
     def door_left(self) -> float:
@@ -91,19 +97,46 @@ CONTAINERS: dict[str, Container] = {
 
 APPLIANCES: dict[str, Appliance] = {
     "microwave": Appliance(
-        width=0.50, depth=0.36, height=0.30, wall=0.015, door_width=0.34, door_height=0.29,
-        door_thickness=0.02, hinge="left", handle_offset=0.30, handle_standoff=0.045,
-        handle_half_length=0.07, has_knob=True, knob_height=0.6, open_limit=1.75,
+        width=0.50,
+        depth=0.36,
+        height=0.30,
+        wall=0.015,
+        door_width=0.34,
+        door_height=0.29,
+        hinge="left",
+        handle_offset=0.30,
+        handle_half_length=0.07,
+        has_knob=True,
+        knob_height=0.6,
+        open_limit=1.75,
     ),
     "oven": Appliance(
-        width=0.46, depth=0.34, height=0.27, wall=0.015, door_width=0.32, door_height=0.21,
-        door_thickness=0.02, hinge="bottom", handle_offset=0.175, handle_standoff=0.045,
-        handle_half_length=0.10, has_knob=True, knob_height=0.55, open_limit=1.57,
+        width=0.46,
+        depth=0.34,
+        height=0.27,
+        wall=0.015,
+        door_width=0.32,
+        door_height=0.21,
+        hinge="bottom",
+        handle_offset=0.175,
+        handle_half_length=0.10,
+        has_knob=True,
+        knob_height=0.55,
+        open_limit=1.57,
     ),
     "cabinet": Appliance(
-        width=0.36, depth=0.30, height=0.42, wall=0.015, door_width=0.36, door_height=0.41,
-        door_thickness=0.02, hinge="left", handle_offset=0.32, handle_standoff=0.045,
-        handle_half_length=0.07, has_knob=False, knob_height=0.0, open_limit=1.75,
+        width=0.36,
+        depth=0.30,
+        height=0.42,
+        wall=0.015,
+        door_width=0.36,
+        door_height=0.41,
+        hinge="left",
+        handle_offset=0.32,
+        handle_half_length=0.07,
+        has_knob=False,
+        knob_height=0.0,
+        open_limit=1.75,
         push_latch=True,
     ),
 }

@@ -6,6 +6,9 @@ from dataclasses import dataclass, field
 
 ArgValue = str | float | int
 
+# the named commands of gripper_control (besides a width in metres)
+GRIPPER_COMMANDS = ("open", "close", "close_low")
+
 
 @dataclass(frozen=True)
 class MotionCall:

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 
-class Failure(str, Enum):
+class Failure(StrEnum):
     """Why a motion function failed."""
 
     UNREACHABLE = "unreachable"

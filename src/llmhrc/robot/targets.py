@@ -77,10 +77,13 @@ def free_spot(container: SceneObject, scene: Scene, held: Held | None) -> tuple[
     hx, hy = max(0.0, k.radius_x - r - 0.01), max(0.0, k.radius_y - r - 0.01)
     c = container.p
     contents = [
-        o for o in scene.objects
-        if o.name != container.name and (held is None or o.name != held.name)
+        o
+        for o in scene.objects
+        if o.name != container.name
+        and (held is None or o.name != held.name)
         and kind_of(o.cls) is Kind.GRASPABLE
-        and abs(o.p[0] - c[0]) <= k.radius_x and abs(o.p[1] - c[1]) <= k.radius_y
+        and abs(o.p[0] - c[0]) <= k.radius_x
+        and abs(o.p[1] - c[1]) <= k.radius_y
     ]
     if not contents:
         return float(c[0]), float(c[1]), 0.0

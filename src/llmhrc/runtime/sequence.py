@@ -49,8 +49,13 @@ class SequenceResult:
         return next((r for r in self.records if not r.result.ok), None)
 
 
-def run_subtasks(robot: Robot, subtasks: Sequence[SubTask], scene_source: Callable[[], Scene], *,
-                 on_call: Callable[[CallRecord], None] | None = None) -> SequenceResult:
+def run_subtasks(
+    robot: Robot,
+    subtasks: Sequence[SubTask],
+    scene_source: Callable[[], Scene],
+    *,
+    on_call: Callable[[CallRecord], None] | None = None,
+) -> SequenceResult:
     """Run sub-tasks in order, re-reading the scene before each; stop at the first failed call."""
     out = SequenceResult()
     for st in subtasks:

@@ -8,9 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from llmhrc.core import InvalidArgumentError, MotionCall
-
-GRIPPER_COMMANDS = ("open", "close", "close_low")
+from llmhrc.core import InvalidArgumentError, MotionCall, UnknownObjectError
+from llmhrc.core.plan import GRIPPER_COMMANDS
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,9 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
             "base_cycle_move",
             (
                 Param("radius", "number", "distance from the door's axis to its handle, metres", lower=0.05, upper=1.0),
-                Param("angle", "number", "degrees to swing; positive: hinge on the left", 90.0, lower=-120.0, upper=120.0),
+                Param(
+                    "angle", "number", "degrees to swing; positive: hinge on the left", 90.0, lower=-120.0, upper=120.0
+                ),
             ),
             "controls the base of the robot to make a circle movement according to the given angle and radius. "
             "Additionally, the function includes the motion to fully open the door.",
@@ -71,7 +72,15 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
         ),
         SkillSpec(
             "rotate_waist",
-            (Param("degree", "number", "degrees to turn the grasped knob, positive clockwise", lower=-270.0, upper=270.0),),
+            (
+                Param(
+                    "degree",
+                    "number",
+                    "degrees to turn the grasped knob, positive clockwise",
+                    lower=-270.0,
+                    upper=270.0,
+                ),
+            ),
             "rotates the wrist about the gripper's axis to turn a grasped knob, e.g. to power a device on.",
         ),
         SkillSpec(
@@ -127,8 +136,6 @@ def bind(call: MotionCall, known_objects: list[str] | None = None) -> dict[str, 
                     if p.kind == "target" and v.endswith(s):
                         base = v[: -len(s)]
                 if not (p.kind == "target" and v == "init") and base not in known_objects:
-                    from llmhrc.core import UnknownObjectError
-
                     raise UnknownObjectError(base, known_objects)
         out[p.name] = v
     return out

@@ -38,8 +38,9 @@ def open_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Rend
 class HeadCamera:
     """Renders the ``head_rgbd`` camera of a model; create lazily, close explicitly."""
 
-    def __init__(self, model: mujoco.MjModel, width: int = hsr_model.CAMERA_WIDTH,
-                 height: int = hsr_model.CAMERA_HEIGHT) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, width: int = hsr_model.CAMERA_WIDTH, height: int = hsr_model.CAMERA_HEIGHT
+    ) -> None:
         self.model = model
         self.width, self.height = width, height
         self.K = intrinsics(width, height)
@@ -83,8 +84,9 @@ class HeadCamera:
             names = {int(b): self.model.body(int(b)).name for b in np.unique(body[valid])}
         return CameraFrame(rgb, dep, self.K.copy(), self.pose(data), seg, names)
 
-    def render_free(self, data: mujoco.MjData, lookat: tuple[float, float, float], distance: float,
-                    azimuth: float, elevation: float) -> np.ndarray:
+    def render_free(
+        self, data: mujoco.MjData, lookat: tuple[float, float, float], distance: float, azimuth: float, elevation: float
+    ) -> np.ndarray:
         """An overview picture from a free camera (for the README and videos)."""
         cam = mujoco.MjvCamera()
         cam.lookat[:] = lookat

@@ -37,7 +37,14 @@ class JointSpec:
 
 # The joints the whole-body IK moves, in order (base x, y, yaw, then the arm).
 IK_JOINTS: tuple[str, ...] = (
-    "base_x", "base_y", "base_yaw", "arm_lift", "arm_flex", "arm_roll", "wrist_flex", "wrist_roll",
+    "base_x",
+    "base_y",
+    "base_yaw",
+    "arm_lift",
+    "arm_flex",
+    "arm_roll",
+    "wrist_flex",
+    "wrist_roll",
 )
 
 JOINTS: dict[str, JointSpec] = {
@@ -57,8 +64,8 @@ JOINTS: dict[str, JointSpec] = {
     )
 }
 
-# home ("init") arm posture: arm up, hand pointing forward
-HOME = {"arm_lift": 0.10, "arm_flex": 0.0, "arm_roll": 0.0, "wrist_flex": -np.pi / 2, "wrist_roll": 0.0}
+# home ("init") arm posture: arm up, hand pointing forward below the camera's view
+HOME = {"arm_lift": 0.05, "arm_flex": 0.0, "arm_roll": 0.0, "wrist_flex": -np.pi / 2, "wrist_roll": 0.0}
 
 ROBOT_CLASS_DEFAULTS = """
     <default class="robot">
@@ -86,7 +93,10 @@ def robot_body_xml(*, ik_only: bool = False, base_x_max: float = 3.0) -> str:
     ``ik_only`` leaves out the head and fingers.
     """
     gc = ' gravcomp="1"'
-    fingers = "" if ik_only else f"""
+    fingers = (
+        ""
+        if ik_only
+        else f"""
                   <body name="hand_l_finger"{gc}>
                     <joint name="hand_l_finger" class="finger" axis="0 1 0"/>
                     <inertial pos="0 0.01 0.045" mass="0.06" diaginertia="2e-5 2e-5 2e-5"/>
@@ -97,7 +107,11 @@ def robot_body_xml(*, ik_only: bool = False, base_x_max: float = 3.0) -> str:
                     <inertial pos="0 -0.01 0.045" mass="0.06" diaginertia="2e-5 2e-5 2e-5"/>
                     <geom name="hand_r_finger" class="finger" size="0.012 0.006 0.035" pos="0 -0.006 0.045"/>
                   </body>"""
-    head = "" if ik_only else f"""
+    )
+    head = (
+        ""
+        if ik_only
+        else f"""
       <body name="torso_lift_link" pos="0 0 0.752"{gc}>
         {_joint("torso_lift", "slide", "0 0 1")}
         <inertial pos="0 0 -0.1" mass="3" diaginertia="0.05 0.05 0.02"/>
@@ -115,13 +129,18 @@ def robot_body_xml(*, ik_only: bool = False, base_x_max: float = 3.0) -> str:
           </body>
         </body>
       </body>"""
-    palm_geoms = "" if ik_only else """
+    )
+    palm_geoms = (
+        ""
+        if ik_only
+        else """
                   <geom class="robot_dark" type="box" size="0.03 0.045 0.012" pos="0 0 -0.002"/>
                   <geom class="robot" type="box" size="0.03 0.04 0.05" pos="0 0 -0.064"/>"""
+    )
     return f"""
     <body name="base_link" pos="0 0 0"{gc} childclass="robot">
-      <joint name="base_x" type="slide" axis="1 0 0" range="{JOINTS['base_x'].lower} {base_x_max}"/>
-      <joint name="base_y" type="slide" axis="0 1 0" range="{JOINTS['base_y'].lower} {JOINTS['base_y'].upper}"/>
+      <joint name="base_x" type="slide" axis="1 0 0" range="{JOINTS["base_x"].lower} {base_x_max}"/>
+      <joint name="base_y" type="slide" axis="0 1 0" range="{JOINTS["base_y"].lower} {JOINTS["base_y"].upper}"/>
       <joint name="base_yaw" type="hinge" axis="0 0 1" limited="false"/>
       <inertial pos="0 0 0.15" mass="40" diaginertia="1.5 1.5 1.2"/>
       <geom type="cylinder" size="{BASE_RADIUS} 0.15" pos="0 0 0.16"/>
@@ -164,13 +183,10 @@ def robot_actuators_xml() -> str:
     for j in JOINTS.values():
         out.append(
             f'<position name="{j.name}" joint="{j.name}" kp="{j.kp}" kv="{j.kv}" '
-            f'ctrlrange="{j.lower} {j.upper}"'
-            + (' ctrllimited="false"' if j.name == "base_yaw" else "")
-            + "/>"
+            f'ctrlrange="{j.lower} {j.upper}"' + (' ctrllimited="false"' if j.name == "base_yaw" else "") + "/>"
         )
     out.append(
-        '<position name="gripper" joint="hand_l_finger" kp="2000" kv="30" '
-        'ctrlrange="0 0.065" forcerange="-25 25"/>'
+        '<position name="gripper" joint="hand_l_finger" kp="2000" kv="30" ctrlrange="0 0.065" forcerange="-25 25"/>'
     )
     return "\n    ".join(out)
 

@@ -46,8 +46,16 @@ class WholeBodyIK:
         t = self.configuration.get_transform_frame_to_world("grasp_site", "site")
         return Pose.from_matrix(t.translation(), t.rotation().as_matrix())
 
-    def solve(self, target: Pose, q0: np.ndarray, *, base_target: np.ndarray | None = None,
-              max_iters: int = 60, pos_tol: float = 0.002, rot_tol: float = 0.02) -> IKSolution:
+    def solve(
+        self,
+        target: Pose,
+        q0: np.ndarray,
+        *,
+        base_target: np.ndarray | None = None,
+        max_iters: int = 60,
+        pos_tol: float = 0.002,
+        rot_tol: float = 0.02,
+    ) -> IKSolution:
         """Iterate differential IK from ``q0`` towards ``target``.
 
         ``base_target`` (x, y, yaw) is where the posture task pulls the base; default: stay.
@@ -61,14 +69,14 @@ class WholeBodyIK:
         posture_target = self._home.copy()
         posture_target[:3] = q0[:3] if base_target is None else base_target
         self.posture.set_target(posture_target)
-        self.frame.set_target(mink.SE3.from_rotation_and_translation(
-            mink.SO3.from_matrix(target.rotation), target.p))
+        self.frame.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation), target.p))
         dt = 0.1
         it = 0
         pe = re = np.inf
-        for it in range(1, max_iters + 1):
-            vel = mink.solve_ik(self.configuration, [self.frame, self.posture], dt, "daqp",
-                                damping=1e-4, limits=self.limits)
+        for it in range(1, max_iters + 1):  # noqa: B007 - the count is returned
+            vel = mink.solve_ik(
+                self.configuration, [self.frame, self.posture], dt, "daqp", damping=1e-4, limits=self.limits
+            )
             self.configuration.integrate_inplace(vel, dt)
             pe, re = self._errors(target)
             if pe < pos_tol and re < rot_tol:

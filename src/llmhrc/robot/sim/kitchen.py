@@ -79,8 +79,14 @@ def object_footprint(cls: str) -> float:
     return c.radius_y
 
 
-def generate(seed: int, *, required: tuple[str, ...] = (), distractor_p: float = 0.5,
-             door_angles: dict[str, float] | None = None, exclusive: tuple[str, ...] = ()) -> SceneSpec:
+def generate(
+    seed: int,
+    *,
+    required: tuple[str, ...] = (),
+    distractor_p: float = 0.5,
+    door_angles: dict[str, float] | None = None,
+    exclusive: tuple[str, ...] = (),
+) -> SceneSpec:
     """Draw a scene from ``seed``.
 
     Args:
@@ -97,7 +103,7 @@ def generate(seed: int, *, required: tuple[str, ...] = (), distractor_p: float =
 
     # appliances: the cabinet always stands beside the microwave; the oven at either end
     group = ["microwave", "cabinet"] if rng.integers(2) else ["cabinet", "microwave"]
-    order = group + ["oven"] if rng.integers(2) else ["oven"] + group
+    order = [*group, "oven"] if rng.integers(2) else ["oven", *group]
     widths = [APPLIANCES[a].width for a in order]
     zone = (0.08, TABLE_HALF_LENGTH - 0.08)
     slack = zone[1] - zone[0] - sum(widths)
@@ -163,44 +169,57 @@ def generate(seed: int, *, required: tuple[str, ...] = (), distractor_p: float =
 # ---------------------------------------------------------------------------- MJCF
 
 
-def _box(size: tuple[float, float, float], pos: tuple[float, float, float], cls: str, rgba: str,
-         name: str = "") -> str:
+def _box(size: tuple[float, float, float], pos: tuple[float, float, float], cls: str, rgba: str, name: str = "") -> str:
     n = f' name="{name}"' if name else ""
-    return (f'<geom{n} class="{cls}" type="box" size="{size[0]:.4f} {size[1]:.4f} {size[2]:.4f}" '
-            f'pos="{pos[0]:.4f} {pos[1]:.4f} {pos[2]:.4f}" rgba="{rgba}"/>')
+    return (
+        f'<geom{n} class="{cls}" type="box" size="{size[0]:.4f} {size[1]:.4f} {size[2]:.4f}" '
+        f'pos="{pos[0]:.4f} {pos[1]:.4f} {pos[2]:.4f}" rgba="{rgba}"/>'
+    )
 
 
 def _object_xml(name: str, p: Placement) -> str:
     z0 = TABLE_HEIGHT + 0.002
     rgba = COLORS[p.cls]
-    head = f'<body name="{name}" pos="{p.x:.4f} {p.y:.4f} {z0:.4f}" euler="0 0 {p.yaw:.4f}">\n<freejoint name="{name}"/>'
+    head = (
+        f'<body name="{name}" pos="{p.x:.4f} {p.y:.4f} {z0:.4f}" euler="0 0 {p.yaw:.4f}">\n<freejoint name="{name}"/>'
+    )
     if p.cls in GRASPABLES:
         g = GRASPABLES[p.cls]
         if p.cls == "apple":
             # slightly flattened and with rolling friction, so it rests like an apple, not a ball
-            geoms = (f'<geom class="object" type="ellipsoid" size="{g.radius} {g.radius} {g.height / 2}" '
-                     f'pos="0 0 {g.height / 2}" mass="{g.mass}" rgba="{rgba}" condim="6" '
-                     f'friction="1.2 0.02 0.02"/>'
-                     f'<geom class="object_visual" type="capsule" size="0.003 0.008" pos="0 0 {g.height}" rgba="0.3 0.2 0.1 1"/>')
+            geoms = (
+                f'<geom class="object" type="ellipsoid" size="{g.radius} {g.radius} {g.height / 2}" '
+                f'pos="0 0 {g.height / 2}" mass="{g.mass}" rgba="{rgba}" condim="6" '
+                f'friction="1.2 0.02 0.02"/>'
+                f'<geom class="object_visual" type="capsule" size="0.003 0.008" pos="0 0 {g.height}" rgba="0.3 0.2 0.1 1"/>'
+            )
         elif p.cls == "bottle":
-            geoms = (f'<geom class="object" type="cylinder" size="{g.radius} {0.35 * g.height}" '
-                     f'pos="0 0 {0.35 * g.height}" mass="{0.8 * g.mass}" rgba="{rgba}"/>'
-                     f'<geom class="object" type="cylinder" size="{0.45 * g.radius} {0.15 * g.height}" '
-                     f'pos="0 0 {0.85 * g.height}" mass="{0.2 * g.mass}" rgba="{rgba}"/>')
+            geoms = (
+                f'<geom class="object" type="cylinder" size="{g.radius} {0.35 * g.height}" '
+                f'pos="0 0 {0.35 * g.height}" mass="{0.8 * g.mass}" rgba="{rgba}"/>'
+                f'<geom class="object" type="cylinder" size="{0.45 * g.radius} {0.15 * g.height}" '
+                f'pos="0 0 {0.85 * g.height}" mass="{0.2 * g.mass}" rgba="{rgba}"/>'
+            )
         else:
-            geoms = (f'<geom class="object" type="cylinder" size="{g.radius} {g.height / 2}" '
-                     f'pos="0 0 {g.height / 2}" mass="{g.mass}" rgba="{rgba}"/>'
-                     f'<geom class="object_visual" type="cylinder" size="{g.radius * 0.85} 0.001" '
-                     f'pos="0 0 {g.height + 0.0005}" rgba="0.1 0.15 0.3 1"/>')
+            geoms = (
+                f'<geom class="object" type="cylinder" size="{g.radius} {g.height / 2}" '
+                f'pos="0 0 {g.height / 2}" mass="{g.mass}" rgba="{rgba}"/>'
+                f'<geom class="object_visual" type="cylinder" size="{g.radius * 0.85} 0.001" '
+                f'pos="0 0 {g.height + 0.0005}" rgba="0.1 0.15 0.3 1"/>'
+            )
         return head + geoms + "</body>"
     c = CONTAINERS[p.cls]
     parts: list[str] = []
     if p.cls == "plate":
-        parts.append(f'<geom class="object" type="cylinder" size="{c.radius_x} {c.height / 2}" '
-                     f'pos="0 0 {c.height / 2}" mass="{c.mass}" rgba="{rgba}"/>')
+        parts.append(
+            f'<geom class="object" type="cylinder" size="{c.radius_x} {c.height / 2}" '
+            f'pos="0 0 {c.height / 2}" mass="{c.mass}" rgba="{rgba}"/>'
+        )
     elif p.cls == "bowl":
-        parts.append(f'<geom class="object" type="cylinder" size="{c.radius_x * 0.7} {c.floor / 2}" '
-                     f'pos="0 0 {c.floor / 2}" mass="{c.mass * 0.4}" rgba="{rgba}"/>')
+        parts.append(
+            f'<geom class="object" type="cylinder" size="{c.radius_x * 0.7} {c.floor / 2}" '
+            f'pos="0 0 {c.floor / 2}" mass="{c.mass * 0.4}" rgba="{rgba}"/>'
+        )
         n = 14
         for i in range(n):
             a = 2 * np.pi * i / n
@@ -215,9 +234,13 @@ def _object_xml(name: str, p: Placement) -> str:
         m = c.mass / 5
         parts.append(_box((rx, ry, t), (0, 0, t), "object", rgba).replace("/>", f' mass="{m}"/>'))
         for sx in (-1, 1):
-            parts.append(_box((t, ry, h / 2), (sx * (rx - t), 0, h / 2), "object", rgba).replace("/>", f' mass="{m}"/>'))
+            parts.append(
+                _box((t, ry, h / 2), (sx * (rx - t), 0, h / 2), "object", rgba).replace("/>", f' mass="{m}"/>')
+            )
         for sy in (-1, 1):
-            parts.append(_box((rx, t, h / 2), (0, sy * (ry - t), h / 2), "object", rgba).replace("/>", f' mass="{m}"/>'))
+            parts.append(
+                _box((rx, t, h / 2), (0, sy * (ry - t), h / 2), "object", rgba).replace("/>", f' mass="{m}"/>')
+            )
     return head + "".join(parts) + "</body>"
 
 
@@ -237,10 +260,13 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
     if panel_w > 0.01:
         pc = -W / 2 + panel_w / 2
         walls.append(_box((D / 2, t / 2, H / 2), (D / 2, W / 2 - g.door_width - t / 2, H / 2), f, rgba))
-        walls.append(_box((t / 2, panel_w / 2, H / 2), (t / 2, pc, H / 2), f, "0.2 0.2 0.22 1"))
+        # the control panel stands 2 mm proud of the body so their faces do not z-fight
+        walls.append(_box((t / 2, panel_w / 2 - 0.002, H / 2 - 0.002), (t / 2 - 0.002, pc, H / 2), f, "0.2 0.2 0.22 1"))
     if g.hinge == "bottom" and g.door_height < H - 2 * t:
         top_h = H - g.door_height - t
-        walls.append(_box((t / 2, g.door_width / 2, top_h / 2), (t / 2, W / 2 - g.door_width / 2, H - top_h / 2), f, rgba))
+        walls.append(
+            _box((t / 2, g.door_width / 2, top_h / 2), (t / 2, W / 2 - g.door_width / 2, H - top_h / 2), f, rgba)
+        )
     if name == "cabinet":
         walls.append(_box((D / 2 - t, W / 2 - t, t / 2), (D / 2, 0, H / 2), f, rgba))  # shelf
     dt, hl, so = g.door_thickness, g.handle_half_length, g.handle_standoff
@@ -256,9 +282,9 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
                frictionloss="0.05" armature="0.01"{stiff} ref="0"/>
         <inertial pos="{-dt / 2} {-g.door_width / 2:.4f} {H / 2:.4f}" mass="1.0" diaginertia="0.02 0.01 0.02"/>
         {_box((dt / 2, g.door_width / 2, g.door_height / 2), (-dt / 2, -g.door_width / 2, dz0 + g.door_height / 2), f, "0.12 0.12 0.14 1" if name == "microwave" else rgba)}
-        <geom class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 - hl:.4f} {-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 + hl:.4f}" rgba="{COLORS['handle']}"/>
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 - hl + 0.012), f, COLORS['handle'])}
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 + hl - 0.012), f, COLORS['handle'])}
+        <geom class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 - hl:.4f} {-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 + hl:.4f}" rgba="{COLORS["handle"]}"/>
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 - hl + 0.012), f, COLORS["handle"])}
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 + hl - 0.012), f, COLORS["handle"])}
         <site name="{name}_handle" pos="{-dt - so:.4f} {-g.handle_offset:.4f} {H / 2:.4f}" size="0.005"/>
       </body>"""
     else:
@@ -269,9 +295,9 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
                frictionloss="0.9" armature="0.01" stiffness="0.6" springref="-0.1"/>
         <inertial pos="{-dt / 2} 0 {g.door_height / 2:.4f}" mass="0.7" diaginertia="0.01 0.01 0.01"/>
         {_box((dt / 2, g.door_width / 2, g.door_height / 2), (-dt / 2, 0, g.door_height / 2), f, "0.1 0.1 0.1 1")}
-        <geom class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-hl:.4f} {g.handle_offset:.4f} {-dt - so:.4f} {hl:.4f} {g.handle_offset:.4f}" rgba="{COLORS['handle']}"/>
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -hl + 0.012, g.handle_offset), f, COLORS['handle'])}
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, hl - 0.012, g.handle_offset), f, COLORS['handle'])}
+        <geom class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-hl:.4f} {g.handle_offset:.4f} {-dt - so:.4f} {hl:.4f} {g.handle_offset:.4f}" rgba="{COLORS["handle"]}"/>
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -hl + 0.012, g.handle_offset), f, COLORS["handle"])}
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, hl - 0.012, g.handle_offset), f, COLORS["handle"])}
         <site name="{name}_handle" pos="{-dt - so:.4f} 0 {g.handle_offset:.4f}" size="0.005"/>
       </body>"""
     knob = ""
@@ -285,13 +311,13 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
         <inertial pos="-0.02 0 0" mass="0.05" diaginertia="1e-5 1e-5 1e-5"/>
         <geom class="furniture" type="cylinder" size="{catalog.KNOB_DISC_RADIUS} {kd / 2}" pos="{-kd / 2} 0 0"
               euler="0 1.5708 0" rgba="0.5 0.5 0.52 1"/>
-        <geom class="furniture" type="box" size="{bx} {by} {bz}" pos="{-kd - bx:.4f} 0 0" rgba="{COLORS['knob']}"/>
+        <geom class="furniture" type="box" size="{bx} {by} {bz}" pos="{-kd - bx:.4f} 0 0" rgba="{COLORS["knob"]}"/>
         <geom class="visual" type="box" size="0.002 0.003 0.01" pos="{-kd - 2 * bx - 0.001:.4f} 0 {bz - 0.012:.4f}" rgba="1 1 1 1"/>
         <site name="{name}_knob" pos="{-kd - bx:.4f} 0 0" size="0.005"/>
       </body>"""
     return f"""
     <body name="{name}" pos="{spec.x:.4f} {spec.y:.4f} {TABLE_HEIGHT:.4f}" euler="0 0 {spec.yaw:.4f}">
-      {''.join(walls)}
+      {"".join(walls)}
       {door}
       {knob}
     </body>"""
@@ -302,11 +328,22 @@ def build_mjcf(spec: SceneSpec) -> str:
     tx = TABLE_FRONT_X + TABLE_DEPTH / 2
     th = TABLE_HEIGHT
     legs = "".join(
-        _box((0.025, 0.025, (th - 0.04) / 2), (tx + sx * (TABLE_DEPTH / 2 - 0.04), sy * (TABLE_HALF_LENGTH - 0.04), (th - 0.04) / 2), "furniture", "0.45 0.32 0.2 1")
-        for sx in (-1, 1) for sy in (-1, 1)
+        _box(
+            (0.025, 0.025, (th - 0.04) / 2),
+            (tx + sx * (TABLE_DEPTH / 2 - 0.04), sy * (TABLE_HALF_LENGTH - 0.04), (th - 0.04) / 2),
+            "furniture",
+            "0.45 0.32 0.2 1",
+        )
+        for sx in (-1, 1)
+        for sy in (-1, 1)
     )
     body = "".join(_appliance_xml(a, s, spec.door_angles.get(a, 0.0)) for a, s in spec.appliances.items())
     objs = "".join(_object_xml(n, p) for n, p in spec.objects.items())
+    # inactive hand welds, switched on only by the documented weld fallback
+    welds = "".join(
+        f'<weld name="grip_{b}" body1="hand_palm_link" body2="{b}" active="false" solref="0.01 1"/>'
+        for b in [*spec.objects, *(f"{a}_door" for a in spec.appliances)]
+    )
     lx, ly, lz = spec.light
     return f"""
 <mujoco model="llmhrc_kitchen">
@@ -342,7 +379,10 @@ def build_mjcf(spec: SceneSpec) -> str:
     {objs}
     {hsr_model.robot_body_xml(base_x_max=BASE_X_MAX)}
   </worldbody>
-  <equality>{hsr_model.robot_equality_xml()}</equality>
+  <equality>
+    {hsr_model.robot_equality_xml()}
+    {welds}
+  </equality>
   <actuator>
     {hsr_model.robot_actuators_xml()}
   </actuator>

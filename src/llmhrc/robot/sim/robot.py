@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
-from llmhrc.core.catalog import APPLIANCES, TABLE_HEIGHT, Kind, kind_of
-from llmhrc.core.geometry import axis_angle, rot_z
+from llmhrc.core.catalog import APPLIANCES, HANDLE_DEPTH, TABLE_HEIGHT, Kind, kind_of
+from llmhrc.core.geometry import axis_angle, mat_to_quat, rot_z
+from llmhrc.core.plan import GRIPPER_COMMANDS
 from llmhrc.robot.base import CameraFrame
 from llmhrc.robot.sim import hsr_model, kitchen
 from llmhrc.robot.sim.camera import HeadCamera
@@ -26,7 +27,7 @@ from llmhrc.robot.targets import Held, Target, facing, hand_rotation, resolve
 CONTROL_DT = 0.01  # servo set-points are updated at 100 Hz
 STEPS_PER_TICK = 5  # of the 2 ms physics step
 WORKSPACE = ((-3.0, 3.0), (-3.0, 3.0), (0.05, 1.45))  # grasp-site limits, metres
-GRIPPER_COMMANDS = ("open", "close", "close_low")
+MAX_MOTION_S = 60.0  # simulated seconds one motion may take before it is refused as a timeout
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class SimHSR:
         self._render_every = max(1, round(1.0 / (self.config.render_hz * CONTROL_DT)))
         self._tick = 0
         self.sim_time_moving = 0.0
+        self.gaze: np.ndarray | None = None  # world point the head keeps looking at while moving
         self.settle(0.3)
 
     @staticmethod
@@ -75,11 +77,11 @@ class SimHSR:
     # ------------------------------------------------------------------ state
 
     @property
-    def model(self):  # noqa: ANN201 - mujoco types
+    def model(self):
         return self.world.model
 
     @property
-    def data(self):  # noqa: ANN201
+    def data(self):
         return self.world.data
 
     @property
@@ -123,6 +125,8 @@ class SimHSR:
     # ------------------------------------------------------------------ low level
 
     def _advance(self) -> None:
+        if self.gaze is not None:
+            self._aim_head(self.gaze)
         self.world.step(STEPS_PER_TICK)
         self._tick += 1
         for cb in self.on_tick:
@@ -133,7 +137,7 @@ class SimHSR:
                 cb(frame)
 
     def settle(self, seconds: float) -> None:
-        for _ in range(int(round(seconds / CONTROL_DT))):
+        for _ in range(round(seconds / CONTROL_DT)):
             self._advance()
 
     def _set_arm_targets(self, q: np.ndarray) -> None:
@@ -147,13 +151,19 @@ class SimHSR:
         touched = self.world.finger_contacts()
         return sum(self._held_body in s for s in touched.values()) >= 1
 
-    def _track(self, path: Sequence[np.ndarray], speed: float | None = None, *,
-               check_grasp: bool = True, settle: float = 0.25) -> MotionResult:
+    def _track(
+        self, path: Sequence[np.ndarray], speed: float | None = None, *, check_grasp: bool = True, settle: float = 0.25
+    ) -> MotionResult:
         """Drive the servos through joint waypoints; time-parametrised by velocity limits."""
         speed = speed or self.config.speed
         vmax = np.array([hsr_model.JOINTS[n].velocity for n in hsr_model.IK_JOINTS]) * speed
         t0 = self.time
         q_prev = self.world.data.ctrl[self.world.ik_act].copy()
+        total = sum(float(np.max(np.abs(b - a) / vmax)) for a, b in zip([q_prev, *path[:-1]], path))
+        if total > MAX_MOTION_S:
+            return MotionResult.failed(
+                Failure.TIMEOUT, f"the motion would take {total:.0f} s (limit {MAX_MOTION_S:.0f} s)"
+            )
         lost_for = 0.0
         for q_next in path:
             q_next = np.asarray(q_next, dtype=float)
@@ -173,8 +183,9 @@ class SimHSR:
                         name = self.held.name if self.held else "object"
                         self._release_tracking()
                         self._hold_still()
-                        return MotionResult.failed(Failure.GRASP_LOST, f"{name} slipped out of the gripper",
-                                                   self.time - t0)
+                        return MotionResult.failed(
+                            Failure.GRASP_LOST, f"{name} slipped out of the gripper", self.time - t0
+                        )
                 else:
                     lost_for = 0.0
             q_prev = q_next
@@ -191,9 +202,15 @@ class SimHSR:
 
     # ------------------------------------------------------------------ planning
 
-    def _plan_cartesian(self, poses: Sequence[Pose], *, base_cost: float | None = None,
-                        base_hint: np.ndarray | None = None, step: float = 0.02,
-                        rot_step: float = 0.08) -> tuple[list[np.ndarray] | None, str]:
+    def _plan_cartesian(
+        self,
+        poses: Sequence[Pose],
+        *,
+        base_cost: float | None = None,
+        base_hint: np.ndarray | None = None,
+        step: float = 0.02,
+        rot_step: float = 0.08,
+    ) -> tuple[list[np.ndarray] | None, str]:
         """IK for a polyline of grasp-site poses, densified; (None, reason) when unreachable."""
         if base_cost is not None:
             self.ik.posture.cost[:3] = [base_cost, base_cost, base_cost * 0.5]
@@ -223,9 +240,11 @@ class SimHSR:
             if not sol.converged():
                 sol = self.ik.solve(wp, sol.q, base_target=bt, max_iters=120)
             if not sol.converged(0.008, 0.08):
-                return None, (f"no joint solution reaches {np.round(wp.p, 3).tolist()} "
-                              f"(off by {sol.position_error * 1000:.0f} mm, "
-                              f"{np.degrees(sol.orientation_error):.0f} deg)")
+                return None, (
+                    f"no joint solution reaches {np.round(wp.p, 3).tolist()} "
+                    f"(off by {sol.position_error * 1000:.0f} mm, "
+                    f"{np.degrees(sol.orientation_error):.0f} deg)"
+                )
             q = sol.q
             out.append(q)
         return out, ""
@@ -242,9 +261,16 @@ class SimHSR:
         yaw = cur + (yaw - cur + np.pi) % (2 * np.pi) - np.pi
         return np.array([x, xy[1], yaw])
 
-    def _execute_poses(self, poses: Sequence[Pose], *, base_cost: float | None = None,
-                       base_hint: np.ndarray | None = None, speed: float | None = None,
-                       check_grasp: bool = True, what: str = "target") -> MotionResult:
+    def _execute_poses(
+        self,
+        poses: Sequence[Pose],
+        *,
+        base_cost: float | None = None,
+        base_hint: np.ndarray | None = None,
+        speed: float | None = None,
+        check_grasp: bool = True,
+        what: str = "target",
+    ) -> MotionResult:
         path, why = self._plan_cartesian(poses, base_cost=base_cost, base_hint=base_hint)
         if path is None:
             return MotionResult.failed(Failure.UNREACHABLE, f"{what}: {why}")
@@ -255,8 +281,9 @@ class SimHSR:
         if err > 0.03:
             hits = self.world.robot_contacts({self._held_body} if self._held_body is not None else set())
             if hits:
-                return MotionResult.failed(Failure.COLLISION, f"{what}: blocked by {', '.join(hits)} "
-                                           f"({err * 1000:.0f} mm short)", res.duration)
+                return MotionResult.failed(
+                    Failure.COLLISION, f"{what}: blocked by {', '.join(hits)} ({err * 1000:.0f} mm short)", res.duration
+                )
             return MotionResult.failed(Failure.TIMEOUT, f"{what}: stopped {err * 1000:.0f} mm short", res.duration)
         return res
 
@@ -285,6 +312,7 @@ class SimHSR:
         goal = tgt.pose
         pre = Pose(tuple(goal.p - tgt.approach * tgt.approach_distance), goal.quaternion)  # type: ignore[arg-type]
         hint = self._base_hint(goal, tgt.approach)
+        self.gaze = goal.p
         t0 = self.time
         retreat = self._retreat_poses(back=0.06, up=0.0)
         res = self._execute_poses(retreat, base_cost=0.5, what=f"{what} (retreat)")
@@ -308,8 +336,11 @@ class SimHSR:
 
     def _clutter_top(self, scene: Scene) -> float:
         """Highest top of the free objects on the table, except the one held."""
-        tops = [o.position[2] + o.size[2] / 2 for o in scene.objects
-                if kind_of(o.cls) in (Kind.GRASPABLE, Kind.CONTAINER) and (self.held is None or o.name != self.held.name)]
+        tops = [
+            o.position[2] + o.size[2] / 2
+            for o in scene.objects
+            if kind_of(o.cls) in (Kind.GRASPABLE, Kind.CONTAINER) and (self.held is None or o.name != self.held.name)
+        ]
         return max(tops, default=TABLE_HEIGHT)
 
     def _drive_base(self, base: np.ndarray) -> MotionResult:
@@ -352,7 +383,8 @@ class SimHSR:
         if isinstance(command, str):
             if command not in GRIPPER_COMMANDS:
                 raise InvalidArgumentError(
-                    f"gripper_control({command!r}): use one of {', '.join(GRIPPER_COMMANDS)} or a width in metres (0 to 0.13)"
+                    f"gripper_control({command!r}): use one of {', '.join(GRIPPER_COMMANDS)} "
+                    "or a width in metres (0 to 0.13)"
                 )
         elif not 0.0 <= float(command) <= 2 * hsr_model.FINGER_MAX:
             raise InvalidArgumentError(f"gripper_control({command}): width must be between 0 and 0.13 m")
@@ -360,6 +392,7 @@ class SimHSR:
         force = 8.0 if command == "close_low" else 25.0
         m.actuator_forcerange[act] = (-force, force)
         if command == "open":
+            self._set_weld(None)
             w.data.ctrl[act] = hsr_model.FINGER_MAX
             self.settle(0.5)
             self._release_tracking()
@@ -377,6 +410,8 @@ class SimHSR:
         if both:
             body = next(iter(both))
             name = m.body(body).name
+            if self.config.weld_fallback:
+                self._set_weld(name)
             if name in w.spec.objects:
                 cand = self._grasp_candidate
                 site_z = self.end_effector_pose().p[2]
@@ -391,24 +426,44 @@ class SimHSR:
             return MotionResult.success(f"gripping {name}", self.time - t0)
         return MotionResult.success(f"width {self.gripper_width() * 1000:.0f} mm", self.time - t0)
 
+    def _set_weld(self, body: str | None) -> None:
+        """The weld fallback: hold ``body`` rigidly in the hand (None releases every weld)."""
+        m, d = self.world.model, self.world.data
+        for i in range(m.neq):
+            if m.eq(i).name.startswith("grip_"):
+                d.eq_active[i] = 0
+        if body is None:
+            return
+        i = m.eq(f"grip_{body}").id
+        palm, obj = d.body("hand_palm_link"), d.body(body)
+        rp = palm.xmat.reshape(3, 3)
+        ro = obj.xmat.reshape(3, 3)
+        m.eq_data[i, 0:3] = 0.0
+        m.eq_data[i, 3:6] = rp.T @ (obj.xpos - palm.xpos)
+        m.eq_data[i, 6:10] = mat_to_quat(rp.T @ ro)
+        m.eq_data[i, 10] = 1.0
+        d.eq_active[i] = 1
+
     def base_cycle_move(self, radius: float, angle: float = 90.0) -> MotionResult:
         """Swing the gripped handle on a circle about a vertical axis ``radius`` away.
 
         A positive ``angle`` (degrees) has the hinge on the left of the hand, as seen by
         the robot, and swings the handle towards the robot: a door with a vertical axis
-        opens. The base moves on the circle with the hand (whole-body IK, low base cost).
+        opens. ``radius`` is measured along the door; the axis lies ``HANDLE_DEPTH`` behind
+        the handle. The base moves on the circle with the hand (whole-body IK, low base cost).
         """
         if not 0.05 <= radius <= 1.0:
             raise InvalidArgumentError(f"base_cycle_move: radius {radius} m is not a door's (0.05 to 1.0 m)")
         if not 1.0 <= abs(angle) <= 120.0:
             raise InvalidArgumentError(f"base_cycle_move: angle {angle} deg must be between 1 and 120 in size")
         cur = self.end_effector_pose()
+        self.gaze = cur.p
         a = cur.rotation[:, 2].copy()
         a[2] = 0.0
         a /= np.linalg.norm(a)
         left = np.array([-a[1], a[0], 0.0])
         side = 1.0 if angle > 0 else -1.0
-        center = cur.p + side * radius * left
+        center = cur.p + side * radius * left + HANDLE_DEPTH * a
         poses = []
         n = max(2, int(abs(angle) / 3.0))
         for k in range(1, n + 1):
@@ -434,6 +489,7 @@ class SimHSR:
                 f"close_move closes doors with a vertical axis; the {o.cls}'s door is hinged at the bottom",
             )
         handle = scene.get(f"{obj}_handle")
+        self.gaze = handle.p
         rz = rot_z(o.yaw)
         hinge = np.array([0.0, g.width / 2.0, 0.0])
         h_local = rz.T @ (handle.p - o.p)
@@ -465,8 +521,12 @@ class SimHSR:
         out_n = rz @ (r0 @ n0)
         front = rz @ n0
         around = np.array([tip[0], tip[1], z]) + front * 0.15
-        poses = [Pose(tuple(around), start.quaternion), Pose(tuple(around + out_n * 0.17), start.quaternion),  # type: ignore[arg-type]
-                 start, contact(theta0 + 0.04, press + 0.01)]
+        poses = [
+            Pose(tuple(around), start.quaternion),
+            Pose(tuple(around + out_n * 0.17), start.quaternion),  # type: ignore[arg-type]
+            start,
+            contact(theta0 + 0.04, press + 0.01),
+        ]
         n = max(2, int(np.degrees(theta0) / 3.0))
         for k in range(1, n + 1):
             th = theta0 + 0.04 - (theta0 + 0.07) * k / n
@@ -488,8 +548,9 @@ class SimHSR:
         cur = self.end_effector_pose()
         a = cur.rotation[:, 2]
         n = max(2, int(abs(degree) / 5.0))
-        poses = [Pose.from_matrix(cur.p, axis_angle(a, np.radians(degree) * k / n) @ cur.rotation)
-                 for k in range(1, n + 1)]
+        poses = [
+            Pose.from_matrix(cur.p, axis_angle(a, np.radians(degree) * k / n) @ cur.rotation) for k in range(1, n + 1)
+        ]
         return self._execute_poses(poses, base_cost=0.2, speed=0.4, check_grasp=False, what="rotate_waist")
 
     def look_at(self, target: Pose | str | tuple[float, float, float], scene: Scene | None = None) -> MotionResult:
@@ -504,28 +565,47 @@ class SimHSR:
             p = np.asarray(target, dtype=float)
         return self._point_head(p)
 
-    def _point_head(self, p: np.ndarray) -> MotionResult:
-        w = self.world
-        head = w.data.body("head_tilt_link").xpos
-        bx, by, byaw = self.base_pose()
-        d = p - head
+    def _head_angles(self, p: np.ndarray, base: tuple[float, float, float] | None = None) -> tuple[float, float]:
+        """Pan and tilt that point the head at world point ``p`` from base pose ``base``."""
+        bx, by, byaw = base or self.base_pose()
+        cam = self.world.data.cam_xpos[self.model.camera("head_rgbd").id]
+        # the pan axis stands over the base centre; the camera sits about 0.2 m above the tilt axis
+        c, s = np.cos(byaw), np.sin(byaw)
+        origin = np.array([bx + 0.02 * c, by + 0.02 * s, cam[2]])
+        d = p - origin
         pan = float(np.arctan2(d[1], d[0]) - byaw)
         pan = (pan + np.pi) % (2 * np.pi) - np.pi
         tilt = float(np.arctan2(d[2], np.hypot(d[0], d[1])))
+        return pan, tilt
+
+    def _aim_head(self, p: np.ndarray) -> None:
+        """Start turning the head towards ``p`` (clipped to its limits) without waiting."""
+        w = self.world
+        pan, tilt = self._head_angles(p)
+        for n, v in (("head_pan", pan), ("head_tilt", tilt)):
+            j = hsr_model.JOINTS[n]
+            w.data.ctrl[w.act[n]] = float(np.clip(v, j.lower, j.upper))
+
+    def _point_head(self, p: np.ndarray) -> MotionResult:
+        w = self.world
+        pan, tilt = self._head_angles(p)
         pj, tj = hsr_model.JOINTS["head_pan"], hsr_model.JOINTS["head_tilt"]
         if not (pj.lower <= pan <= pj.upper and tj.lower <= tilt <= tj.upper):
             return MotionResult.failed(Failure.UNREACHABLE, f"head cannot point at {np.round(p, 2).tolist()}")
         t0 = self.time
+        self.gaze = None
         w.data.ctrl[w.act["head_pan"]] = pan
         w.data.ctrl[w.act["head_tilt"]] = tilt
         self.settle(0.6)
         return MotionResult.success(f"pan {np.degrees(pan):.0f} deg, tilt {np.degrees(tilt):.0f} deg", self.time - t0)
 
-    def head_scan(self, pans_deg: Sequence[float] = (-60.0, -30.0, 0.0, 30.0, 60.0),
-                  tilt_deg: float = -30.0) -> list[CameraFrame]:
+    def head_scan(
+        self, pans_deg: Sequence[float] = (-60.0, -30.0, 0.0, 30.0, 60.0), tilt_deg: float = -30.0
+    ) -> list[CameraFrame]:
         """Sweep the head across the table and return one RGB-D frame per pan angle."""
         frames = []
         w = self.world
+        self.gaze = None
         for pan in pans_deg:
             w.data.ctrl[w.act["head_pan"]] = np.radians(pan)
             w.data.ctrl[w.act["head_tilt"]] = np.radians(tilt_deg)
@@ -542,6 +622,6 @@ def _interpolate(a: Pose, b: Pose, s: float) -> Pose:
         return Pose.from_matrix(p, b.rotation)
     axis = np.array([r_rel[2, 1] - r_rel[1, 2], r_rel[0, 2] - r_rel[2, 0], r_rel[1, 0] - r_rel[0, 1]])
     if np.linalg.norm(axis) < 1e-9:  # 180 degrees
-        w, v = np.linalg.eigh(r_rel + r_rel.T)
+        _, v = np.linalg.eigh(r_rel + r_rel.T)
         axis = v[:, -1]
     return Pose.from_matrix(p, a.rotation @ axis_angle(axis, ang * s))

@@ -44,7 +44,11 @@ def inside_appliance(world: World, obj: str, appliance: str, margin: float = 0.0
     c = object_center(world, obj)
     local = rot_z(-_yaw(world, appliance)) @ (c - world.body_pos(appliance))
     (x0, x1), (y0, y1), (z0, z1) = g.cavity
-    return x0 - margin <= local[0] <= x1 + margin and y0 - margin <= local[1] <= y1 + margin and z0 - 0.02 <= local[2] <= z1
+    return (
+        x0 - margin <= local[0] <= x1 + margin
+        and y0 - margin <= local[1] <= y1 + margin
+        and z0 - 0.02 <= local[2] <= z1
+    )
 
 
 def on_top_of(world: World, obj: str, support: str, *, inside: bool = False) -> bool:
@@ -105,8 +109,7 @@ class SimTask:
 
     def scene_spec(self, seed: int) -> kitchen.SceneSpec:
         """The randomised scene for one trial of this task."""
-        return kitchen.generate(seed, required=self.required, door_angles=self.door_angles,
-                                exclusive=self.exclusive)
+        return kitchen.generate(seed, required=self.required, door_angles=self.door_angles, exclusive=self.exclusive)
 
 
 def _c(name: str, *args: object) -> MotionCall:
@@ -116,16 +119,22 @@ def _c(name: str, *args: object) -> MotionCall:
 def put_sequence(obj: str, dest: str, grip: str = "close") -> list[MotionCall]:
     """The paper's instructive example: init, object, close, init, destination, open, init."""
     return [
-        _c("move_to_position", "init"), _c("move_to_position", obj), _c("gripper_control", grip),
-        _c("move_to_position", "init"), _c("move_to_position", dest), _c("gripper_control", "open"),
+        _c("move_to_position", "init"),
+        _c("move_to_position", obj),
+        _c("gripper_control", grip),
+        _c("move_to_position", "init"),
+        _c("move_to_position", dest),
+        _c("gripper_control", "open"),
         _c("move_to_position", "init"),
     ]
 
 
 def open_sequence(appliance: str) -> list[MotionCall]:
     return [
-        _c("move_to_position", f"{appliance}_handle"), _c("gripper_control", "close"),
-        _c("base_cycle_move", door_radius(appliance), OPEN_ANGLE_DEG), _c("gripper_control", "open"),
+        _c("move_to_position", f"{appliance}_handle"),
+        _c("gripper_control", "close"),
+        _c("base_cycle_move", door_radius(appliance), OPEN_ANGLE_DEG),
+        _c("gripper_control", "open"),
         _c("move_to_position", "init"),
     ]
 
@@ -136,8 +145,11 @@ def close_sequence(appliance: str) -> list[MotionCall]:
 
 def power_on_sequence(appliance: str) -> list[MotionCall]:
     return [
-        _c("move_to_position", f"{appliance}_knob"), _c("gripper_control", "close"),
-        _c("rotate_waist", KNOB_TURN_DEG), _c("gripper_control", "open"), _c("move_to_position", "init"),
+        _c("move_to_position", f"{appliance}_knob"),
+        _c("gripper_control", "close"),
+        _c("rotate_waist", KNOB_TURN_DEG),
+        _c("gripper_control", "open"),
+        _c("move_to_position", "init"),
     ]
 
 
@@ -223,20 +235,59 @@ def _clean_success(world: World) -> tuple[bool, str]:
 TASKS: dict[str, SimTask] = {
     t.id: t
     for t in (
-        SimTask("put_stack", "put the apple on the plate and stack the cups", ("apple", "plate", "cup", "cup"),
-                _put_stack, _put_stack_success),
-        SimTask("open_microwave", "open the microwave", (), lambda s: [SubTask("open the microwave", tuple(open_sequence("microwave")))],
-                _door_success("microwave", True)),
-        SimTask("close_microwave", "close the microwave", (), lambda s: [SubTask("close the microwave", tuple(close_sequence("microwave")))],
-                _door_success("microwave", False), door_angles={"microwave": np.radians(OPEN_ANGLE_DEG)}),
-        SimTask("power_on_microwave", "power on the microwave", (), lambda s: [SubTask("power on the microwave", tuple(power_on_sequence("microwave")))],
-                _power_success("microwave")),
+        SimTask(
+            "put_stack",
+            "put the apple on the plate and stack the cups",
+            ("apple", "plate", "cup", "cup"),
+            _put_stack,
+            _put_stack_success,
+        ),
+        SimTask(
+            "open_microwave",
+            "open the microwave",
+            (),
+            lambda s: [SubTask("open the microwave", tuple(open_sequence("microwave")))],
+            _door_success("microwave", True),
+        ),
+        SimTask(
+            "close_microwave",
+            "close the microwave",
+            (),
+            lambda s: [SubTask("close the microwave", tuple(close_sequence("microwave")))],
+            _door_success("microwave", False),
+            door_angles={"microwave": np.radians(OPEN_ANGLE_DEG)},
+        ),
+        SimTask(
+            "power_on_microwave",
+            "power on the microwave",
+            (),
+            lambda s: [SubTask("power on the microwave", tuple(power_on_sequence("microwave")))],
+            _power_success("microwave"),
+        ),
         SimTask("warm_up_apple", "warm up the apple", ("apple",), _warm_up, _heat_success("microwave")),
-        SimTask("clean_table", "clean the table", ("cup", "bottle", "bottle", "storage_box"), _clean, _clean_success,
-                exclusive=("cup", "bottle")),
-        SimTask("open_oven", "open the oven", (), lambda s: [SubTask("open the oven", tuple(open_sequence("oven")))],
-                _door_success("oven", True), needs_hrc=True),
-        SimTask("open_cabinet", "open the cabinet", (), lambda s: [SubTask("open the cabinet", tuple(open_sequence("cabinet")))],
-                _door_success("cabinet", True), needs_hrc=True),
+        SimTask(
+            "clean_table",
+            "clean the table",
+            ("cup", "bottle", "bottle", "storage_box"),
+            _clean,
+            _clean_success,
+            exclusive=("cup", "bottle"),
+        ),
+        SimTask(
+            "open_oven",
+            "open the oven",
+            (),
+            lambda s: [SubTask("open the oven", tuple(open_sequence("oven")))],
+            _door_success("oven", True),
+            needs_hrc=True,
+        ),
+        SimTask(
+            "open_cabinet",
+            "open the cabinet",
+            (),
+            lambda s: [SubTask("open the cabinet", tuple(open_sequence("cabinet")))],
+            _door_success("cabinet", True),
+            needs_hrc=True,
+        ),
     )
 }

@@ -12,6 +12,7 @@ from llmhrc.robot.sim import hsr_model, kitchen
 
 PUSH_UNLATCH = 0.026  # the cabinet unlatches once pushed in ~1.5 degrees
 POP_OPEN = 0.30  # … and springs open this far
+LATCH_CHECK_STEPS = 5
 
 
 @dataclass
@@ -37,9 +38,7 @@ class World:
         self.ik_act = np.array([self.act[n] for n in hsr_model.IK_JOINTS])
         self.finger_geoms = {m.geom("hand_l_finger").id, m.geom("hand_r_finger").id}
         self.robot_body = m.body("base_link").id
-        self.robot_bodies = {
-            b for b in range(m.nbody) if self._root_of(b) == self.robot_body
-        }
+        self.robot_bodies = {b for b in range(m.nbody) if self._root_of(b) == self.robot_body}
         self.latches: dict[str, _Latch] = {}
         for a in spec.appliances:
             if APPLIANCES[a].push_latch:
@@ -74,9 +73,15 @@ class World:
     # ------------------------------------------------------------------ physics
 
     def step(self, n: int = 1) -> None:
-        mujoco.mj_step(self.model, self.data, nstep=n)
-        if self.latches:
+        """Advance ``n`` physics steps; the latch is checked at least every 10 ms."""
+        if not self.latches:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            return
+        while n > 0:
+            k = min(n, LATCH_CHECK_STEPS)
+            mujoco.mj_step(self.model, self.data, nstep=k)
             self._update_latches()
+            n -= k
 
     def _update_latches(self) -> None:
         m, d = self.model, self.data
@@ -133,7 +138,7 @@ class World:
             c = d.contact[i]
             b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
             for g, b, ob in ((c.geom1, b1, b2), (c.geom2, b2, b1)):
-                if b in self.robot_bodies and ob not in self.robot_bodies and g not in self.finger_geoms:
-                    if ob not in ignore_bodies and ob != 0:
-                        hits.add(m.body(ob).name)
+                touching_robot = b in self.robot_bodies and g not in self.finger_geoms
+                if touching_robot and ob not in self.robot_bodies and ob not in ignore_bodies and ob != 0:
+                    hits.add(m.body(ob).name)
         return sorted(hits)

@@ -1,0 +1,51 @@
+# llmhrc: `make demo` runs a whole task in simulation, `make test` runs the test suite.
+# Both install what they need first: apt packages for headless rendering (as root), a
+# virtual environment in .venv and the package with its dev extras.
+
+SHELL := /bin/bash
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libosmesa6
+export MUJOCO_GL ?= egl
+
+.PHONY: install apt demo test lint format bench clean
+
+install: apt $(STAMP)
+
+apt:
+	@command -v dpkg >/dev/null || exit 0; \
+	missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "installing$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing >/dev/null; \
+	  else echo "missing apt packages:$$missing -- run: sudo apt-get install$$missing"; fi; \
+	fi
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e ".[dev]"
+	@touch $(STAMP)
+
+demo: install
+	$(BIN)/llmhrc demo --out out/demo
+
+test: install lint
+	$(BIN)/python -m pytest -n 2 -q
+
+lint: install
+	$(BIN)/ruff check src tests bench
+	$(BIN)/ruff format --check src tests bench
+
+format: install
+	$(BIN)/ruff check --fix src tests bench
+	$(BIN)/ruff format src tests bench
+
+bench: install
+	$(BIN)/python bench/sim_bench.py --out bench/results/sim.json
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .ruff_cache
