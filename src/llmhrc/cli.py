@@ -55,7 +55,7 @@ def sim_render(
 
     with SimHSR(kitchen.generate(seed)) as robot:
         _, by, _ = robot.base_pose()
-        robot.look_at((1.15, by, kitchen.TABLE_HEIGHT))
+        robot.look_at((1.3, by, kitchen.TABLE_HEIGHT + 0.12))  # the table and what stands on it
         frame = robot.camera_frame()
         panels = [frame.rgb, media.colorize_depth(frame.depth)]
         if overview:

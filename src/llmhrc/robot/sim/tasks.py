@@ -59,10 +59,10 @@ def on_top_of(world: World, obj: str, support: str, *, inside: bool = False) -> 
     if scls in CONTAINERS:
         k = CONTAINERS[scls]
         if inside:  # contained: centre within the walls and below the rim (lying or upright)
-            local = rot_z(-_yaw_body(world, support)) @ (object_center(world, obj) - s)
+            local = rot_z(-_yaw(world, support)) @ (object_center(world, obj) - s)
             within = abs(local[0]) <= k.radius_x and abs(local[1]) <= k.radius_y
             return within and local[2] <= k.height + 0.03
-        local = rot_z(-_yaw_body(world, support)) @ (b - s)
+        local = rot_z(-_yaw(world, support)) @ (b - s)
         within = abs(local[0]) <= k.radius_x and abs(local[1]) <= k.radius_y
         return within and -0.01 <= b[2] - s[2] - k.height <= 0.05
     g = GRASPABLES[scls]
@@ -78,9 +78,6 @@ def upright(world: World, obj: str, max_tilt_deg: float = 20.0) -> bool:
 def _yaw(world: World, body: str) -> float:
     m = world.body_mat(body)
     return float(np.arctan2(m[1, 0], m[0, 0]))
-
-
-_yaw_body = _yaw
 
 
 @dataclass(frozen=True)
@@ -198,6 +195,16 @@ def _warm_up(scene: Scene) -> list[SubTask]:
     ]
 
 
+def _roast(scene: Scene) -> list[SubTask]:
+    """The paper's roast sub-tasks written with the basic library only (open and close need HRC)."""
+    return [
+        SubTask("open the oven", tuple(open_sequence("oven"))),
+        SubTask("put the apple into the oven", tuple(put_sequence("apple", "oven_inside", "close_low"))),
+        SubTask("close the oven", tuple(close_sequence("oven"))),
+        SubTask("power on the oven", tuple(power_on_sequence("oven"))),
+    ]
+
+
 def _heat_success(appliance: str) -> Callable[[World], tuple[bool, str]]:
     def check(world: World) -> tuple[bool, str]:
         reasons = []
@@ -210,9 +217,6 @@ def _heat_success(appliance: str) -> Callable[[World], tuple[bool, str]]:
         return not reasons, "; ".join(reasons)
 
     return check
-
-
-CLEAN_CLASSES = ("cup", "bottle", "bottle")
 
 
 def _clean_targets(names: list[str], cls_of: Callable[[str], str]) -> list[str]:
@@ -289,5 +293,6 @@ TASKS: dict[str, SimTask] = {
             _door_success("cabinet", True),
             needs_hrc=True,
         ),
+        SimTask("roast_apple", "roast the apple", ("apple",), _roast, _heat_success("oven"), needs_hrc=True),
     )
 }
