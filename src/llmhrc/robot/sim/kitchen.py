@@ -17,6 +17,7 @@ from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, TABLE_HEIGHT
 from llmhrc.robot.sim import hsr_model
 
 TABLE_FRONT_X = 0.90
+TABLE_YAW = 0.0  # the robot faces the table looking along +x
 TABLE_DEPTH = 0.70
 TABLE_HALF_LENGTH = 1.6
 # the lift column must stay clear of the table edge; the base itself fits under the top

@@ -66,7 +66,6 @@ class SimHSR:
         self._camera: HeadCamera | None = None
         self._render_every = max(1, round(1.0 / (self.config.render_hz * CONTROL_DT)))
         self._tick = 0
-        self.sim_time_moving = 0.0
         self.gaze: np.ndarray | None = None  # world point the head keeps looking at while moving
         self.settle(0.3)
 
@@ -190,7 +189,6 @@ class SimHSR:
                     lost_for = 0.0
             q_prev = q_next
         self.settle(settle)
-        self.sim_time_moving += self.time - t0
         return MotionResult.success(duration=self.time - t0)
 
     def _hold_still(self) -> None:
@@ -307,7 +305,7 @@ class SimHSR:
         else:
             if scene is None:
                 raise InvalidArgumentError(f"move_to_position({target!r}) needs a scene to resolve the name")
-            tgt = resolve(target, scene, held=self.held, workspace_yaw=0.0)
+            tgt = resolve(target, scene, held=self.held, workspace_yaw=kitchen.TABLE_YAW)
         what = target if isinstance(target, str) else "pose"
         goal = tgt.pose
         pre = Pose(tuple(goal.p - tgt.approach * tgt.approach_distance), goal.quaternion)  # type: ignore[arg-type]

@@ -236,6 +236,13 @@ def _clean_success(world: World) -> tuple[bool, str]:
     return not left, "" if not left else f"still on the table: {', '.join(left)}"
 
 
+def _single(
+    task_id: str, command: str, calls: list[MotionCall], success: Callable[[World], tuple[bool, str]], **kwargs: object
+) -> SimTask:
+    """A short-horizon task: one sub-task whose description is the command itself."""
+    return SimTask(task_id, command, (), lambda s: [SubTask(command, tuple(calls))], success, **kwargs)  # type: ignore[arg-type]
+
+
 TASKS: dict[str, SimTask] = {
     t.id: t
     for t in (
@@ -246,27 +253,16 @@ TASKS: dict[str, SimTask] = {
             _put_stack,
             _put_stack_success,
         ),
-        SimTask(
-            "open_microwave",
-            "open the microwave",
-            (),
-            lambda s: [SubTask("open the microwave", tuple(open_sequence("microwave")))],
-            _door_success("microwave", True),
-        ),
-        SimTask(
+        _single("open_microwave", "open the microwave", open_sequence("microwave"), _door_success("microwave", True)),
+        _single(
             "close_microwave",
             "close the microwave",
-            (),
-            lambda s: [SubTask("close the microwave", tuple(close_sequence("microwave")))],
+            close_sequence("microwave"),
             _door_success("microwave", False),
             door_angles={"microwave": np.radians(OPEN_ANGLE_DEG)},
         ),
-        SimTask(
-            "power_on_microwave",
-            "power on the microwave",
-            (),
-            lambda s: [SubTask("power on the microwave", tuple(power_on_sequence("microwave")))],
-            _power_success("microwave"),
+        _single(
+            "power_on_microwave", "power on the microwave", power_on_sequence("microwave"), _power_success("microwave")
         ),
         SimTask("warm_up_apple", "warm up the apple", ("apple",), _warm_up, _heat_success("microwave")),
         SimTask(
@@ -277,21 +273,9 @@ TASKS: dict[str, SimTask] = {
             _clean_success,
             exclusive=("cup", "bottle"),
         ),
-        SimTask(
-            "open_oven",
-            "open the oven",
-            (),
-            lambda s: [SubTask("open the oven", tuple(open_sequence("oven")))],
-            _door_success("oven", True),
-            needs_hrc=True,
-        ),
-        SimTask(
-            "open_cabinet",
-            "open the cabinet",
-            (),
-            lambda s: [SubTask("open the cabinet", tuple(open_sequence("cabinet")))],
-            _door_success("cabinet", True),
-            needs_hrc=True,
+        _single("open_oven", "open the oven", open_sequence("oven"), _door_success("oven", True), needs_hrc=True),
+        _single(
+            "open_cabinet", "open the cabinet", open_sequence("cabinet"), _door_success("cabinet", True), needs_hrc=True
         ),
         SimTask("roast_apple", "roast the apple", ("apple",), _roast, _heat_success("oven"), needs_hrc=True),
     )
