@@ -62,12 +62,16 @@ def test_camera_has_xtion_like_intrinsics():
     assert (k[0, 2], k[1, 2]) == (319.5, 239.5)
 
 
-def test_camera_frame_gives_rgb_depth_and_segmentation(robot):
+def test_camera_frame_gives_rgb_depth_and_segmentation():
+    robot = SimHSR(kitchen.generate(0))
     robot.look_at(robot.world.site_pos("microwave_handle"))
     f = robot.camera_frame(segmentation=True)
     assert f.rgb.shape == (480, 640, 3) and f.rgb.dtype == np.uint8
     assert f.depth.shape == (480, 640) and 0.3 < float(np.median(f.depth)) < 5.0
-    assert f.segmentation is not None and "microwave_door" in f.segmentation_names.values()
+    assert f.segmentation is not None and ("microwave_handle", "microwave_handle") in f.instances.values()
+    handle_id = next(i for i, v in f.instances.items() if v[0] == "microwave_handle")
+    assert (f.segmentation == handle_id).sum() > 30
+    robot.close()
 
 
 def test_deprojecting_a_pixel_lands_on_the_object_it_shows():

@@ -19,9 +19,9 @@ class CameraFrame:
         depth: (H, W) float32, metres along the optical axis.
         K: 3x3 intrinsics (OpenCV convention: x right, y down, z forward).
         T_cw: 4x4 camera-to-world transform (P_w = T_cw @ P_c).
-        segmentation: (H, W) int32 body ids, only where the backend can give them
-            (the simulator, for tests and datasets); None otherwise.
-        segmentation_names: body id → object name, for ``segmentation``.
+        segmentation: (H, W) int32 instance ids (-1: nothing labelled), only where the
+            backend can give them (the simulator, for tests and datasets); None otherwise.
+        instances: instance id → (instance name, class), for ``segmentation``.
     """
 
     rgb: np.ndarray
@@ -29,7 +29,7 @@ class CameraFrame:
     K: np.ndarray
     T_cw: np.ndarray
     segmentation: np.ndarray | None = None
-    segmentation_names: dict[int, str] | None = None
+    instances: dict[int, tuple[str, str]] | None = None
 
 
 @runtime_checkable

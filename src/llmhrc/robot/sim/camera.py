@@ -39,9 +39,14 @@ class HeadCamera:
     """Renders the ``head_rgbd`` camera of a model; create lazily, close explicitly."""
 
     def __init__(
-        self, model: mujoco.MjModel, width: int = hsr_model.CAMERA_WIDTH, height: int = hsr_model.CAMERA_HEIGHT
+        self,
+        model: mujoco.MjModel,
+        width: int = hsr_model.CAMERA_WIDTH,
+        height: int = hsr_model.CAMERA_HEIGHT,
+        instances: dict[int, tuple[str, str]] | None = None,
     ) -> None:
         self.model = model
+        self.instances = instances or {}
         self.width, self.height = width, height
         self.K = intrinsics(width, height)
         self._renderer: mujoco.Renderer | None = None
@@ -72,17 +77,28 @@ class HeadCamera:
             r.disable_depth_rendering()
         seg = names = None
         if segmentation:
-            r.enable_segmentation_rendering()
-            r.update_scene(data, camera=self._cam)
-            raw = r.render()
-            r.disable_segmentation_rendering()
-            geom_ids = np.where(raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), raw[..., 0], -1)
-            body = np.full(geom_ids.shape, -1, np.int32)
-            valid = geom_ids >= 0
-            body[valid] = self.model.geom_bodyid[geom_ids[valid]]
-            seg = body
-            names = {int(b): self.model.body(int(b)).name for b in np.unique(body[valid])}
+            seg, names = self.instance_segmentation(data)
         return CameraFrame(rgb, dep, self.K.copy(), self.pose(data), seg, names)
+
+    def geom_segmentation(self, data: mujoco.MjData) -> np.ndarray:
+        """(H, W) geom ids, -1 where no geom is seen."""
+        r = self.renderer
+        r.enable_segmentation_rendering()
+        r.update_scene(data, camera=self._cam)
+        raw = r.render()
+        r.disable_segmentation_rendering()
+        return np.where(raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), raw[..., 0], -1).astype(np.int32)
+
+    def instance_segmentation(self, data: mujoco.MjData) -> tuple[np.ndarray, dict[int, tuple[str, str]]]:
+        """(H, W) instance ids and id → (name, class), from the geom → instance map."""
+        geoms = self.geom_segmentation(data)
+        names = sorted({v for v in self.instances.values()})
+        index = {v: i for i, v in enumerate(names)}
+        lut = np.full(self.model.ngeom + 1, -1, np.int32)
+        for g, v in self.instances.items():
+            lut[g] = index[v]
+        seg = lut[np.where(geoms >= 0, geoms, self.model.ngeom)]
+        return seg, {i: v for v, i in index.items()}
 
     def render_free(
         self, data: mujoco.MjData, lookat: tuple[float, float, float], distance: float, azimuth: float, elevation: float

@@ -67,9 +67,10 @@ JOINTS: dict[str, JointSpec] = {
 # home ("init") arm posture: arm up, hand pointing forward below the camera's view
 HOME = {"arm_lift": 0.05, "arm_flex": 0.0, "arm_roll": 0.0, "wrist_flex": -np.pi / 2, "wrist_roll": 0.0}
 
+ROBOT_GEOM_GROUP = 1  # robot geoms are in their own group, so rays can skip them
 ROBOT_CLASS_DEFAULTS = """
     <default class="robot">
-      <geom contype="2" conaffinity="5" rgba="0.92 0.92 0.94 1" friction="1 0.01 0.001"/>
+      <geom contype="2" conaffinity="5" group="1" rgba="0.92 0.92 0.94 1" friction="1 0.01 0.001"/>
       <joint armature="0.05" damping="1"/>
       <default class="robot_dark"><geom rgba="0.15 0.15 0.17 1"/></default>
       <default class="finger">

@@ -70,6 +70,20 @@ class SceneSpec:
     objects: dict[str, Placement]  # body name (apple, cup1, …) → placement
     door_angles: dict[str, float] = field(default_factory=dict)  # appliance → initial door angle
     light: tuple[float, float, float] = (0.0, 0.0, 3.0)
+    brightness: float = 1.0  # scales the lights (dataset variation)
+    clutter: tuple[Clutter, ...] = ()  # static distractor shapes on the table (dataset variation)
+
+
+@dataclass(frozen=True)
+class Clutter:
+    """A static distractor shape on the table: none of the detector's classes."""
+
+    shape: str  # box | sphere | ellipsoid
+    x: float
+    y: float
+    size: tuple[float, float, float]
+    rgba: tuple[float, float, float, float]
+    yaw: float = 0.0
 
 
 def object_footprint(cls: str) -> float:
@@ -283,9 +297,9 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
                frictionloss="0.05" armature="0.01"{stiff} ref="0"/>
         <inertial pos="{-dt / 2} {-g.door_width / 2:.4f} {H / 2:.4f}" mass="1.0" diaginertia="0.02 0.01 0.02"/>
         {_box((dt / 2, g.door_width / 2, g.door_height / 2), (-dt / 2, -g.door_width / 2, dz0 + g.door_height / 2), f, "0.12 0.12 0.14 1" if name == "microwave" else rgba)}
-        <geom class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 - hl:.4f} {-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 + hl:.4f}" rgba="{COLORS["handle"]}"/>
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 - hl + 0.012), f, COLORS["handle"])}
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 + hl - 0.012), f, COLORS["handle"])}
+        <geom name="{name}_handle_bar" class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 - hl:.4f} {-dt - so:.4f} {-g.handle_offset:.4f} {H / 2 + hl:.4f}" rgba="{COLORS["handle"]}"/>
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 - hl + 0.012), f, COLORS["handle"], name=f"{name}_handle_post1")}
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -g.handle_offset, H / 2 + hl - 0.012), f, COLORS["handle"], name=f"{name}_handle_post2")}
         <site name="{name}_handle" pos="{-dt - so:.4f} {-g.handle_offset:.4f} {H / 2:.4f}" size="0.005"/>
       </body>"""
     else:
@@ -296,9 +310,9 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
                frictionloss="0.9" armature="0.01" stiffness="0.6" springref="-0.1"/>
         <inertial pos="{-dt / 2} 0 {g.door_height / 2:.4f}" mass="0.7" diaginertia="0.01 0.01 0.01"/>
         {_box((dt / 2, g.door_width / 2, g.door_height / 2), (-dt / 2, 0, g.door_height / 2), f, "0.1 0.1 0.1 1")}
-        <geom class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-hl:.4f} {g.handle_offset:.4f} {-dt - so:.4f} {hl:.4f} {g.handle_offset:.4f}" rgba="{COLORS["handle"]}"/>
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -hl + 0.012, g.handle_offset), f, COLORS["handle"])}
-        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, hl - 0.012, g.handle_offset), f, COLORS["handle"])}
+        <geom name="{name}_handle_bar" class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-hl:.4f} {g.handle_offset:.4f} {-dt - so:.4f} {hl:.4f} {g.handle_offset:.4f}" rgba="{COLORS["handle"]}"/>
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, -hl + 0.012, g.handle_offset), f, COLORS["handle"], name=f"{name}_handle_post1")}
+        {_box((so / 2, 0.008, 0.008), (-dt - so / 2, hl - 0.012, g.handle_offset), f, COLORS["handle"], name=f"{name}_handle_post2")}
         <site name="{name}_handle" pos="{-dt - so:.4f} 0 {g.handle_offset:.4f}" size="0.005"/>
       </body>"""
     knob = ""
@@ -346,6 +360,13 @@ def build_mjcf(spec: SceneSpec) -> str:
         for b in [*spec.objects, *(f"{a}_door" for a in spec.appliances)]
     )
     lx, ly, lz = spec.light
+    b = spec.brightness
+    clutter = "".join(
+        f'<geom class="furniture" type="{c.shape}" size="{c.size[0]:.3f} {c.size[1]:.3f} {c.size[2]:.3f}" '
+        f'pos="{c.x:.3f} {c.y:.3f} {TABLE_HEIGHT + c.size[2]:.3f}" euler="0 0 {c.yaw:.3f}" '
+        f'rgba="{" ".join(f"{v:.2f}" for v in c.rgba)}"/>'
+        for c in spec.clutter
+    )
     return f"""
 <mujoco model="llmhrc_kitchen">
   <compiler angle="radian" autolimits="true"/>
@@ -353,7 +374,7 @@ def build_mjcf(spec: SceneSpec) -> str:
   <visual>
     <quality shadowsize="0" offsamples="0"/>
     <global offwidth="{hsr_model.CAMERA_WIDTH}" offheight="{hsr_model.CAMERA_HEIGHT}"/>
-    <headlight ambient="0.35 0.35 0.35" diffuse="0.4 0.4 0.4"/>
+    <headlight ambient="{0.35 * b:.3f} {0.35 * b:.3f} {0.35 * b:.3f}" diffuse="{0.4 * b:.3f} {0.4 * b:.3f} {0.4 * b:.3f}"/>
   </visual>
   <asset>
     <texture name="floor" type="2d" builtin="checker" rgb1="0.62 0.6 0.56" rgb2="0.52 0.5 0.47" width="256" height="256"/>
@@ -369,12 +390,13 @@ def build_mjcf(spec: SceneSpec) -> str:
     <default class="visual"><geom contype="0" conaffinity="0" mass="0"/></default>
   </default>
   <worldbody>
-    <light pos="{lx:.3f} {ly:.3f} {lz:.3f}" dir="0.3 0 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
+    <light pos="{lx:.3f} {ly:.3f} {lz:.3f}" dir="0.3 0 -1" diffuse="{0.6 * b:.3f} {0.6 * b:.3f} {0.6 * b:.3f}" castshadow="false"/>
     <geom name="floor" type="plane" size="5 5 0.1" material="floor" contype="8" conaffinity="0"/>
     <geom name="wall" type="box" size="0.02 3 1.2" pos="{TABLE_FRONT_X + TABLE_DEPTH + 0.3} 0 1.2" rgba="0.85 0.84 0.8 1" contype="0" conaffinity="0"/>
     <body name="table" pos="0 0 0">
       {_box((TABLE_DEPTH / 2, TABLE_HALF_LENGTH, 0.02), (tx, 0, th - 0.02), "furniture", "0.6 0.45 0.3 1", name="table_top")}
       {legs}
+      {clutter}
     </body>
     {body}
     {objs}

@@ -104,7 +104,7 @@ class SimHSR:
     @property
     def camera(self) -> HeadCamera:
         if self._camera is None:
-            self._camera = HeadCamera(self.world.model)
+            self._camera = HeadCamera(self.world.model, instances=self.world.instance_of_geom)
         return self._camera
 
     def camera_frame(self, *, segmentation: bool = False) -> CameraFrame:

@@ -44,7 +44,29 @@ class World:
             if APPLIANCES[a].push_latch:
                 j = m.joint(f"{a}_door").id
                 self.latches[a] = _Latch(j, int(m.jnt_qposadr[j]))
+        self.instance_of_geom = self._instances()
         self._init_state()
+
+    def _instances(self) -> dict[int, tuple[str, str]]:
+        """Geom id → (instance name, class) for every geom that shows a detectable thing."""
+        m = self.model
+        out: dict[int, tuple[str, str]] = {}
+        appliances = set(self.spec.appliances)
+        for g in range(m.ngeom):
+            body = m.body(int(m.geom_bodyid[g])).name
+            gname = m.geom(g).name
+            if body in self.spec.objects:
+                out[g] = (body, self.spec.objects[body].cls)
+            elif body.endswith("_knob") and body[: -len("_knob")] in appliances:
+                out[g] = (body, body)
+            elif gname.startswith(tuple(f"{a}_handle" for a in appliances)):
+                part = gname[: gname.index("_handle") + len("_handle")]
+                out[g] = (part, part)
+            else:
+                a = body[: -len("_door")] if body.endswith("_door") else body
+                if a in appliances:
+                    out[g] = (a, a)
+        return out
 
     def _root_of(self, b: int) -> int:
         m = self.model

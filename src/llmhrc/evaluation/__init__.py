@@ -1,0 +1,1 @@
+"""Evaluations run in simulation: perception (this issue) and, later, the paper's task suite."""

@@ -1,0 +1,29 @@
+"""Detector plug-ins: ``yolo`` (ONNX, the default) and ``segmentation`` (simulator masks, reference only)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from llmhrc.perception.detection import Detector
+
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "models" / "kitchen_yolov8n.onnx"
+
+
+def default_weights() -> Path:
+    """``LLMHRC_YOLO_WEIGHTS`` if set, else the model shipped with llmhrc."""
+    env = os.environ.get("LLMHRC_YOLO_WEIGHTS")
+    return Path(env).expanduser() if env else DEFAULT_WEIGHTS
+
+
+def make_detector(kind: str = "yolo", weights: Path | None = None, **kwargs: float) -> Detector:
+    """A detector by name: ``yolo`` (weights: ONNX file) or ``segmentation``."""
+    if kind == "yolo":
+        from llmhrc.perception.detectors.yolo import YoloOnnxDetector
+
+        return YoloOnnxDetector(weights or default_weights(), **kwargs)
+    if kind == "segmentation":
+        from llmhrc.perception.detectors.segmentation import SegmentationDetector
+
+        return SegmentationDetector()
+    raise ValueError(f"unknown detector {kind!r}: use 'yolo' or 'segmentation'")

@@ -1,0 +1,112 @@
+"""YOLO (v8-style head) exported to ONNX, run with onnxruntime: no torch at run time."""
+
+from __future__ import annotations
+
+import ast
+import os
+from pathlib import Path
+
+import numpy as np
+
+from llmhrc.core.catalog import all_classes
+from llmhrc.perception.detection import Detection, Detector, WeightsError
+
+
+def _nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> list[int]:
+    order = np.argsort(-scores)
+    keep: list[int] = []
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    while order.size:
+        i = int(order[0])
+        keep.append(i)
+        rest = order[1:]
+        w = np.clip(np.minimum(boxes[i, 2], boxes[rest, 2]) - np.maximum(boxes[i, 0], boxes[rest, 0]), 0, None)
+        h = np.clip(np.minimum(boxes[i, 3], boxes[rest, 3]) - np.maximum(boxes[i, 1], boxes[rest, 1]), 0, None)
+        inter = w * h
+        order = rest[inter / (area[i] + area[rest] - inter + 1e-9) <= iou]
+    return keep
+
+
+class YoloOnnxDetector(Detector):
+    """A YOLO model in ONNX format.
+
+    Args:
+        weights: the ``.onnx`` file (``LLMHRC_YOLO_WEIGHTS`` or the shipped kitchen model).
+        conf: minimum class score.
+        iou: non-maximum suppression overlap, per class.
+        threads: onnxruntime intra-op threads.
+    """
+
+    name = "yolo"
+
+    def __init__(self, weights: Path, conf: float = 0.35, iou: float = 0.5, threads: int | None = None) -> None:
+        import onnxruntime as ort
+
+        self.weights = Path(weights)
+        if not self.weights.is_file():
+            raise WeightsError(
+                f"YOLO weights {self.weights} not found: train them with `llmhrc perception train`, "
+                "point LLMHRC_YOLO_WEIGHTS at an ONNX file, or use --detector segmentation in simulation"
+            )
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads or min(2, os.cpu_count() or 1)
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(self.weights), opts, providers=["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime raises its own exception types
+            raise WeightsError(f"cannot load YOLO weights {self.weights}: {e}. Is it an ONNX export?") from e
+        inp = self.session.get_inputs()[0]
+        self.input_name = inp.name
+        shape = inp.shape
+        self.imgsz = int(shape[2]) if isinstance(shape[2], int) else 320
+        meta = self.session.get_modelmeta().custom_metadata_map
+        try:
+            names = ast.literal_eval(meta["names"])  # a dict literal written by the exporter
+            self.classes = [names[i] for i in sorted(names)]
+        except (KeyError, ValueError, SyntaxError):
+            self.classes = all_classes()
+        self.conf, self.iou = conf, iou
+
+    def _letterbox(self, rgb: np.ndarray) -> tuple[np.ndarray, float, tuple[int, int]]:
+        from PIL import Image
+
+        h, w = rgb.shape[:2]
+        s = self.imgsz / max(h, w)
+        nw, nh = round(w * s), round(h * s)
+        img = np.asarray(Image.fromarray(rgb).resize((nw, nh), Image.BILINEAR))
+        canvas = np.full((self.imgsz, self.imgsz, 3), 114, np.uint8)
+        px, py = (self.imgsz - nw) // 2, (self.imgsz - nh) // 2
+        canvas[py : py + nh, px : px + nw] = img
+        return canvas, s, (px, py)
+
+    def detect_rgb(self, rgb: np.ndarray) -> list[Detection]:
+        img, s, (px, py) = self._letterbox(rgb)
+        x = (img.astype(np.float32) / 255.0).transpose(2, 0, 1)[None]
+        out = self.session.run(None, {self.input_name: x})[0][0]  # (4 + nc, N)
+        boxes_c, scores_all = out[:4].T, out[4:].T
+        cls = scores_all.argmax(1)
+        score = scores_all[np.arange(len(cls)), cls]
+        keep = score >= self.conf
+        boxes_c, cls, score = boxes_c[keep], cls[keep], score[keep]
+        if not len(score):
+            return []
+        xyxy = np.column_stack(
+            [
+                boxes_c[:, 0] - boxes_c[:, 2] / 2,
+                boxes_c[:, 1] - boxes_c[:, 3] / 2,
+                boxes_c[:, 0] + boxes_c[:, 2] / 2,
+                boxes_c[:, 1] + boxes_c[:, 3] / 2,
+            ]
+        )
+        h, w = rgb.shape[:2]
+        dets = []
+        for c in np.unique(cls):
+            idx = np.nonzero(cls == c)[0]
+            for i in (idx[j] for j in _nms(xyxy[idx], score[idx], self.iou)):
+                b = (xyxy[i] - [px, py, px, py]) / s
+                b = np.clip(b, 0, [w, h, w, h])
+                dets.append(Detection(self.classes[int(c)], tuple(float(v) for v in b), float(score[i])))  # type: ignore[arg-type]
+        return sorted(dets, key=lambda d: -d.score)
+
+    def detect(self, frame: object) -> list[Detection]:
+        return self.detect_rgb(frame.rgb)  # type: ignore[attr-defined]

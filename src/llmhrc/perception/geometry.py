@@ -1,0 +1,75 @@
+"""The paper's Eq. 1 and 2: pixels and depth to camera and world coordinates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+MIN_DEPTH_POINTS = 8
+
+
+def deproject(u: float, v: float, d: float, K: np.ndarray) -> np.ndarray:
+    """Eq. 1: P_c = d · K⁻¹ · [u v 1]ᵀ (OpenCV camera frame, metres)."""
+    return d * (np.linalg.inv(K) @ np.array([u, v, 1.0]))
+
+
+def to_world(p_c: np.ndarray, T_cw: np.ndarray) -> np.ndarray:
+    """Eq. 2: P_w = T_c^w · P_c."""
+    return T_cw[:3, :3] @ p_c + T_cw[:3, 3]
+
+
+def robust_depth(
+    depth: np.ndarray,
+    box: tuple[float, float, float, float],
+    mask: np.ndarray | None = None,
+    *,
+    window: float = 0.3,
+    layer: float = 0.04,
+    max_range: float = 5.0,
+) -> float | None:
+    """The depth of the object in ``box``: a median over its depth points, background rejected.
+
+    The points come from the box's central ``window`` (a fraction of its width and height),
+    where the surface faces the camera, so the median sits on the surface at the box centre
+    rather than behind it. With a mask only the mask's pixels count (the whole mask if the
+    window holds too few). Then the nearest dense layer (within ``layer`` of the 20th
+    percentile) is kept, which drops the table or wall seen behind a thin object, or a
+    knob's disc behind its bar.
+    Returns None when there are too few valid depth points.
+    """
+    h, w = depth.shape
+    x1, y1, x2, y2 = box
+    if not (x2 > x1 and y2 > y1):
+        return None
+    cx, cy = (x1 + x2) / 2, (y1 + y2) / 2
+    hw, hh = max(1.5, (x2 - x1) * window / 2), max(1.5, (y2 - y1) * window / 2)
+    wx1, wx2 = max(0, int(np.floor(cx - hw))), min(w, int(np.ceil(cx + hw)))
+    wy1, wy2 = max(0, int(np.floor(cy - hh))), min(h, int(np.ceil(cy + hh)))
+    if wx2 <= wx1 or wy2 <= wy1:
+        return None
+    win = depth[wy1:wy2, wx1:wx2]
+    valid = (win > 0.05) & (win < max_range) & np.isfinite(win)
+    if mask is not None:
+        vals = win[valid & mask[wy1:wy2, wx1:wx2]]
+        if vals.size < MIN_DEPTH_POINTS:
+            all_vals = depth[mask]
+            vals = all_vals[(all_vals > 0.05) & (all_vals < max_range)]
+        if not vals.size:
+            return None
+    else:
+        vals = win[valid]
+        if vals.size < MIN_DEPTH_POINTS:
+            return None
+    ref = float(np.percentile(vals, 20))
+    vals = vals[np.abs(vals - ref) < layer]
+    return float(np.median(vals))
+
+
+def surface_point(box: tuple[float, float, float, float], d: float, K: np.ndarray, T_cw: np.ndarray) -> np.ndarray:
+    """World point at the box centre and depth ``d``: the object's surface facing the camera."""
+    u, v = (box[0] + box[2]) / 2.0, (box[1] + box[3]) / 2.0
+    return to_world(deproject(u, v, d, K), T_cw)
+
+
+def box_size(box: tuple[float, float, float, float], d: float, K: np.ndarray) -> tuple[float, float]:
+    """Metric width and height of a box seen at depth ``d``."""
+    return (box[2] - box[0]) * d / K[0, 0], (box[3] - box[1]) * d / K[1, 1]

@@ -1,0 +1,117 @@
+"""Train the kitchen YOLO detector from scratch with ultralytics (the ``train-vision`` extra), offline.
+
+ultralytics is kept off the network (``YOLO_OFFLINE``, no auto-install, a local font)
+and PyPI's torchvision, which fails to import beside the CPU torch build
+(``operator torchvision::nms does not exist``), gets a pure-torch NMS registered for
+that operator before it is imported. Nothing here is needed at run time: inference
+uses the exported ONNX model with onnxruntime.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+from llmhrc.core.paths import data_home
+
+MODEL_CONFIG = "yolov8n.yaml"  # built from the config, no pretrained weights
+
+
+def offline_environment(config_dir: Path) -> None:
+    """Settings that keep ultralytics from downloading anything."""
+    config_dir.mkdir(parents=True, exist_ok=True)
+    os.environ["YOLO_OFFLINE"] = "true"
+    os.environ["YOLO_AUTOINSTALL"] = "false"
+    os.environ["YOLO_CONFIG_DIR"] = str(config_dir)
+    os.environ.setdefault("OMP_NUM_THREADS", str(os.cpu_count() or 2))
+    font_dir = config_dir / "Ultralytics"
+    font_dir.mkdir(exist_ok=True)
+    if not (font_dir / "Arial.ttf").exists():
+        import matplotlib
+
+        ttf = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"
+        shutil.copy(ttf, font_dir / "Arial.ttf")
+
+
+def register_torch_nms() -> None:
+    """Define ``torchvision::nms`` in pure torch when torchvision's C++ ops are missing."""
+    import torch
+
+    try:
+        torch.ops.torchvision.nms  # noqa: B018 - raises if the operator does not exist
+        return
+    except (AttributeError, RuntimeError):
+        pass
+    lib = torch.library.Library("torchvision", "DEF")
+    # torchvision registers fake kernels for these two unconditionally at import
+    lib.define("nms(Tensor dets, Tensor scores, float iou_threshold) -> Tensor")
+    lib.define("qnms(Tensor dets, Tensor scores, float iou_threshold) -> Tensor")
+
+    def nms(dets: torch.Tensor, scores: torch.Tensor, iou_threshold: float) -> torch.Tensor:
+        order = scores.argsort(descending=True)
+        x1, y1, x2, y2 = dets.unbind(1)
+        area = (x2 - x1).clamp(min=0) * (y2 - y1).clamp(min=0)
+        keep = []
+        while order.numel() > 0:
+            i = order[0]
+            keep.append(i)
+            if order.numel() == 1:
+                break
+            rest = order[1:]
+            w = (torch.minimum(x2[i], x2[rest]) - torch.maximum(x1[i], x1[rest])).clamp(min=0)
+            h = (torch.minimum(y2[i], y2[rest]) - torch.maximum(y1[i], y1[rest])).clamp(min=0)
+            inter = w * h
+            iou = inter / (area[i] + area[rest] - inter + 1e-9)
+            order = rest[iou <= iou_threshold]
+        return torch.stack(keep) if keep else torch.zeros(0, dtype=torch.long)
+
+    lib.impl("nms", nms, "CPU")
+    register_torch_nms._lib = lib  # type: ignore[attr-defined]  # keep the library alive
+    import torchvision.extension
+
+    # torchvision.ops.nms checks for its C++ ops first; ours now stands in for the one YOLO uses
+    torchvision.extension._has_ops = lambda: True
+
+
+def train(
+    data_yaml: Path, *, epochs: int, imgsz: int, batch: int, out_dir: Path, workers: int = 2, patience: int = 50
+) -> Path:
+    """Train from scratch; returns the best ``.pt`` weights."""
+    offline_environment(data_home() / "ultralytics")
+    register_torch_nms()
+    from ultralytics import YOLO
+
+    model = YOLO(MODEL_CONFIG)
+    model.train(
+        data=str(data_yaml),
+        epochs=epochs,
+        imgsz=imgsz,
+        batch=batch,
+        device="cpu",
+        workers=workers,
+        project=str(out_dir),
+        name="train",
+        exist_ok=True,
+        plots=False,
+        amp=False,
+        patience=patience,
+        pretrained=False,
+        verbose=False,
+        mosaic=1.0,
+        close_mosaic=max(1, epochs // 10),
+        fliplr=0.0,
+    )
+    return out_dir / "train" / "weights" / "best.pt"
+
+
+def export_onnx(weights: Path, dest: Path, imgsz: int) -> Path:
+    """Export trained weights to ONNX (opset that onnxruntime runs), copied to ``dest``."""
+    offline_environment(data_home() / "ultralytics")
+    register_torch_nms()
+    from ultralytics import YOLO
+
+    path = Path(YOLO(str(weights)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False))
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(path, dest)
+    return dest
