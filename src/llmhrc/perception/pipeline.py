@@ -153,7 +153,7 @@ class LabelTracker:
     """Keeps Algorithm 1's labels stable across frames for one command.
 
     The first update labels everything left to right from the robot's viewpoint; later
-    updates give a re-detected object (same class, within ``radius``) its old label, and
+    updates give a re-detected object (same class, within ``radius`` horizontally) its old label, and
     new objects the next free number.
     """
 
@@ -183,7 +183,7 @@ class LabelTracker:
             return {t.label: t.percept for t in self.tracks}
         pairs = sorted(
             (
-                (float(np.linalg.norm(p.position - t.percept.position)), i, j)
+                (float(np.linalg.norm((p.position - t.percept.position)[:2])), i, j)
                 for i, p in enumerate(percepts)
                 for j, t in enumerate(self.tracks)
                 if t.cls == p.cls
@@ -201,8 +201,8 @@ class LabelTracker:
                 track.percept = percepts[i]
             track.seen += 1
         for i, p in enumerate(percepts):
-            if i in used_p:
-                continue
+            if i in used_p or (p.truncated and kind_of(p.cls) is Kind.APPLIANCE):
+                continue  # a cut-off view of an appliance does not found a new one
             same = [t for t in self.tracks if t.cls == p.cls]
             if len(same) == 1 and same[0].label == p.cls:  # a second one appears: the first keeps its name
                 label = f"{p.cls}2"

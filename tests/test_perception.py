@@ -1,0 +1,155 @@
+"""Perception on real rendered frames: Eq. 1–2, Algorithms 1 and 2, tracking, bad input."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from llmhrc.core import Scene, SceneObject
+from llmhrc.evaluation.perception import marker_points
+from llmhrc.perception import WeightsError, obstacles_between, robust_depth
+from llmhrc.perception.detection import Detection
+from llmhrc.perception.detectors import make_detector
+from llmhrc.perception.detectors.segmentation import SegmentationDetector
+from llmhrc.perception.labelling import lateral
+from llmhrc.perception.metrics import MAP50, mean_ap
+from llmhrc.perception.pipeline import LabelTracker, perceive_frame, place
+from llmhrc.robot.sim import kitchen
+from llmhrc.robot.sim.robot import SimHSR
+from llmhrc.robot.sim.truth import true_scene
+from llmhrc.runtime.perceive import scan_scene
+
+
+def _three_cups_spec(seed: int = 4) -> kitchen.SceneSpec:
+    return kitchen.generate(seed, required=("cup", "cup", "cup", "apple"), distractor_p=0.0)
+
+
+def test_deprojected_surface_points_land_on_the_objects_facing_surface():
+    with SimHSR(_three_cups_spec()) as robot:
+        cup = robot.world.body_pos("cup2")
+        robot.look_at(cup)
+        frame = robot.camera_frame(segmentation=True)
+        truth = marker_points(robot.world, frame.T_cw[:3, 3])
+        errors = []
+        for det in SegmentationDetector().detect(frame):
+            name = next(n for i, (n, c) in frame.instances.items() if np.array_equal(frame.segmentation == i, det.mask))
+            if name in truth:
+                errors.append(np.linalg.norm(place(det, frame).surface - truth[name][1]))
+        assert len(errors) >= 3
+        assert np.median(errors) < 0.006  # millimetres, where the paper saw ~10 mm with YOLOv5
+
+
+@pytest.mark.parametrize("base_y", [-0.4, 0.0, 0.4])
+def test_algorithm_1_labels_three_cups_left_to_right_from_each_viewpoint(base_y):
+    spec = _three_cups_spec()
+    spec = replace(spec, base=(0.05, base_y, 0.0))
+    with SimHSR(spec) as robot:
+        scene = scan_scene(robot, SegmentationDetector()).scene
+        truth = true_scene(robot.world)
+        base = robot.base_pose()
+    cups = sorted(scene.of_class("cup"), key=lambda o: o.name)
+    assert [c.name for c in cups] == ["cup1", "cup2", "cup3"]
+    # cup1 is the leftmost as the robot sees it, and each label sits on a real cup
+    lat = [lateral(c.position, base) for c in cups]
+    assert lat[0] > lat[1] > lat[2]
+    for c in cups:
+        assert min(np.linalg.norm(c.p[:2] - t.p[:2]) for t in truth.of_class("cup")) < 0.02
+
+
+def test_labels_stay_with_their_cups_while_the_robot_moves():
+    with SimHSR(_three_cups_spec()) as robot:
+        tracker = LabelTracker()
+        first = scan_scene(robot, SegmentationDetector(), tracker).scene
+        q = robot.q()
+        q[1] += 0.35  # drive sideways
+        robot._track([q])
+        second = scan_scene(robot, SegmentationDetector(), tracker).scene
+    for name in ("cup1", "cup2", "cup3"):
+        assert np.linalg.norm(first.get(name).p - second.get(name).p) < 0.03
+
+
+def _apple_with_bottle(in_the_way: bool) -> kitchen.SceneSpec:
+    spec = kitchen.generate(2, required=("apple", "bottle"), distractor_p=0.0)
+    apple = spec.objects["apple"]
+    base = (0.1, apple.y, 0.0)
+    y = apple.y + (0.0 if in_the_way else 0.8)  # beside the triangle (its half-width at the apple is ~0.55 m)
+    bottle = kitchen.Placement("bottle", kitchen.TABLE_FRONT_X + 0.06, y)
+    return replace(spec, base=base, objects={**spec.objects, "bottle": bottle})
+
+
+@pytest.mark.parametrize("in_the_way", [True, False])
+def test_algorithm_2_finds_a_bottle_between_robot_and_apple_and_nothing_when_clear(in_the_way):
+    with SimHSR(_apple_with_bottle(in_the_way)) as robot:
+        scene = scan_scene(robot, SegmentationDetector()).scene
+        obstacles = obstacles_between(scene, "apple", robot.base_pose())
+    assert [o.cls for o in obstacles] == (["bottle"] if in_the_way else [])
+
+
+def test_algorithm_2_orders_obstacles_nearest_first_and_skips_fixtures():
+    scene = Scene(
+        (
+            SceneObject("apple", "apple", (1.2, 0.0, 0.75)),
+            SceneObject("cup", "cup", (0.9, 0.05, 0.77)),
+            SceneObject("bottle", "bottle", (0.6, -0.02, 0.83)),
+            SceneObject("microwave", "microwave", (0.9, 0.0, 0.72)),
+            SceneObject("bowl", "bowl", (0.9, 0.6, 0.75)),  # outside the triangle
+        )
+    )
+    assert [o.name for o in obstacles_between(scene, "apple", (0.2, 0.0, 0.0))] == ["bottle", "cup"]
+
+
+def test_robust_depth_rejects_the_background_and_reports_empty_depth():
+    depth = np.full((100, 100), 2.0, np.float32)
+    depth[40:60, 45:55] = 1.0  # a thin object in front of a wall
+    assert robust_depth(depth, (40, 30, 60, 70)) == pytest.approx(1.0)
+    assert robust_depth(np.zeros((100, 100), np.float32), (40, 30, 60, 70)) is None
+
+
+def test_a_detection_without_depth_is_dropped_not_a_crash():
+    with SimHSR(_three_cups_spec()) as robot:
+        frame = robot.camera_frame()
+    blank = replace(frame, depth=np.zeros_like(frame.depth))
+    assert place(Detection("cup", (300, 200, 340, 260), 0.9), blank) is None
+
+
+def test_a_missing_weights_file_is_a_clear_error(tmp_path):
+    with pytest.raises(WeightsError, match="not found"):
+        make_detector("yolo", tmp_path / "nope.onnx")
+
+
+def test_a_corrupt_weights_file_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"this is not a model")
+    with pytest.raises(WeightsError, match="cannot load"):
+        make_detector("yolo", bad)
+
+
+def test_an_empty_view_gives_an_empty_result():
+    with SimHSR(_three_cups_spec()) as robot:
+        robot.look_at((robot.base_pose()[0] - 0.2, robot.base_pose()[1] + 2.0, 0.2))  # the floor beside the robot
+        frame = robot.camera_frame(segmentation=True)
+    empty = replace(frame, segmentation=np.full_like(frame.segmentation, -1))
+    assert perceive_frame(SegmentationDetector(), empty) == []
+
+
+def test_map_is_one_for_perfect_boxes_and_drops_for_misses():
+    gts = {"cup": {0: [(0, 0, 10, 10)], 1: [(5, 5, 20, 20)]}}
+    perfect = {"cup": [(0, 0.9, (0, 0, 10, 10)), (1, 0.8, (5, 5, 20, 20))]}
+    half = {"cup": [(0, 0.9, (0, 0, 10, 10)), (1, 0.8, (50, 50, 60, 60))]}
+    assert mean_ap(perfect, gts, MAP50)[0] == pytest.approx(1.0)
+    assert mean_ap(half, gts, MAP50)[0] == pytest.approx(0.5, abs=0.02)
+
+
+def test_perceive_prints_the_scene_as_json_with_algorithm_1_names(tmp_path):
+    from llmhrc.cli import app
+
+    res = CliRunner().invoke(
+        app, ["perceive", "--seed", "4", "--detector", "segmentation", "--json", "--out", str(tmp_path)]
+    )
+    assert res.exit_code == 0, res.output
+    objs = json.loads(res.stdout.strip().splitlines()[-1])["objects"]
+    assert objs and all(set(o) == {"name", "class", "position", "score"} for o in objs)
+    assert len({o["name"] for o in objs}) == len(objs)
+    assert any(p.suffix == ".png" for p in tmp_path.iterdir())
