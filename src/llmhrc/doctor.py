@@ -97,6 +97,18 @@ def check_video() -> Check:
         return Check("video", "warn", f"no ffmpeg ({e}); videos fall back to GIF: pip install imageio-ffmpeg")
 
 
+def check_detector() -> Check:
+    """The YOLO weights the default detector loads, and whether onnxruntime opens them."""
+    from llmhrc.perception.detection import WeightsError
+    from llmhrc.perception.detectors import default_weights, make_detector
+
+    try:
+        det = make_detector("yolo", default_weights())
+    except WeightsError as e:
+        return Check("detector", "warn", f"{e}")
+    return Check("detector", "ok", f"{det.weights} ({len(det.classes)} classes)")  # type: ignore[attr-defined]
+
+
 def check_env_files() -> list[Check]:
     out = []
     for var in ("LLMHRC_YOLO_WEIGHTS", "LLMHRC_DMP_LIBRARY"):
@@ -114,4 +126,12 @@ def check_env_files() -> list[Check]:
 
 
 def run_checks() -> list[Check]:
-    return [check_python(), *check_packages(), check_rendering(), check_data_home(), check_video(), *check_env_files()]
+    return [
+        check_python(),
+        *check_packages(),
+        check_rendering(),
+        check_data_home(),
+        check_video(),
+        check_detector(),
+        *check_env_files(),
+    ]
