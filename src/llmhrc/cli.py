@@ -212,7 +212,8 @@ def perception_eval(
     seg = make_detector("segmentation")
     result: dict[str, object] = {"weights": str(yolo.weights)}  # type: ignore[attr-defined]
     console.print("detection on the held-out split …")
-    result["yolo_detection"] = detection_map(yolo, root, "test")
+    # mAP is computed over the whole precision-recall curve: keep low-score detections too
+    result["yolo_detection"] = detection_map(make_detector("yolo", weights, conf=0.01), root, "test")
     with _progress() as progress:
         bar = progress.add_task("3-D error", total=scenes)
         result["position_error"] = position_errors(

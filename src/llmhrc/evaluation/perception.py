@@ -120,8 +120,8 @@ def position_errors(
                         if match is None:
                             continue
                         p = place(dt, frame)
-                        if p is None:
-                            continue
+                        if p is None or p.truncated:
+                            continue  # a box cut off by the image border has no centre to compare
                         errs[key].setdefault(dt.cls, []).append(float(np.linalg.norm(p.surface - truth[match][1])))
         finally:
             cam.close()

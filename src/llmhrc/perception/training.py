@@ -113,5 +113,6 @@ def export_onnx(weights: Path, dest: Path, imgsz: int) -> Path:
 
     path = Path(YOLO(str(weights)).export(format="onnx", imgsz=imgsz, simplify=False, dynamic=False))
     dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copy(path, dest)
+    if path.resolve() != dest.resolve():
+        shutil.copy(path, dest)
     return dest
