@@ -111,7 +111,11 @@ def position_errors(
                 dataset.place_camera(world, rng)
                 frame = cam.frame(world.data, segmentation=True)
                 truth = marker_points(world, frame.T_cw[:3, 3])
-                gt_boxes = {name: b for name, b in _instance_boxes(frame).items() if name in truth}
+                gt_boxes = {
+                    b.instance: (b.cls, (b.x1, b.y1, b.x2, b.y2))
+                    for b in dataset.boxes_from_segmentation(world, cam.geom_segmentation(world.data))
+                    if b.instance in truth
+                }
                 for key, det in detectors.items():
                     for dt in det.detect(frame):
                         if kind_of(dt.cls) not in MARKER_CLASSES:
@@ -136,16 +140,6 @@ def position_errors(
             "p90_mm": round(1000 * float(np.percentile(allv, 90)), 2) if allv else None,
             "median_mm_per_class": {c: round(1000 * statistics.median(v), 2) for c, v in sorted(by_cls.items())},
         }
-    return out
-
-
-def _instance_boxes(frame: object) -> dict[str, tuple[str, tuple[float, float, float, float]]]:
-    seg, inst = frame.segmentation, frame.instances  # type: ignore[attr-defined]
-    out = {}
-    for i, (name, cls) in inst.items():
-        ys, xs = np.nonzero(seg == i)
-        if len(xs) >= 30:
-            out[name] = (cls, (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1)))
     return out
 
 
