@@ -22,7 +22,7 @@ def robust_depth(
     box: tuple[float, float, float, float],
     mask: np.ndarray | None = None,
     *,
-    window: float = 0.3,
+    window: float = 0.2,
     layer: float = 0.04,
     max_range: float = 5.0,
 ) -> float | None:
@@ -60,8 +60,8 @@ def robust_depth(
         if vals.size < MIN_DEPTH_POINTS:
             return None
     ref = float(np.percentile(vals, 20))
-    vals = vals[np.abs(vals - ref) < layer]
-    return float(np.median(vals))
+    front = vals[np.abs(vals - ref) < layer]
+    return float(np.median(front if front.size else vals))
 
 
 def surface_point(box: tuple[float, float, float, float], d: float, K: np.ndarray, T_cw: np.ndarray) -> np.ndarray:
