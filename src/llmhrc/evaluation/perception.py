@@ -131,14 +131,23 @@ def position_errors(
             cam.close()
         if progress:
             progress()
+
+    def med(v: list[float]) -> float | None:
+        return round(1000 * statistics.median(v), 2) if v else None
+
     out = {}
     for key, by_cls in errs.items():
         allv = [e for v in by_cls.values() for e in v]
+        movable = [e for c, v in by_cls.items() if kind_of(c) is Kind.GRASPABLE for e in v]
+        parts = [e for c, v in by_cls.items() if kind_of(c) is not Kind.GRASPABLE for e in v]
         out[key] = {
             "objects": len(allv),
-            "median_mm": round(1000 * statistics.median(allv), 2) if allv else None,
+            "median_mm": med(allv),
             "p90_mm": round(1000 * float(np.percentile(allv, 90)), 2) if allv else None,
-            "median_mm_per_class": {c: round(1000 * statistics.median(v), 2) for c, v in sorted(by_cls.items())},
+            # the paper's AR markers sat on the objects; handles and knobs are reported apart
+            "median_mm_movable_objects": med(movable),
+            "median_mm_handles_and_knobs": med(parts),
+            "median_mm_per_class": {c: med(v) for c, v in sorted(by_cls.items())},
         }
     return out
 
