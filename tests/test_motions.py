@@ -163,3 +163,11 @@ def test_the_weld_fallback_is_off_by_default_and_holds_when_switched_on(robot_ap
     assert not any(
         robot.data.eq_active[i] for i in range(robot.model.neq) if robot.model.eq(i).name.startswith("grip_")
     )
+
+
+def test_a_head_scan_returns_one_frame_per_pan_angle_looking_different_ways():
+    with SimHSR(kitchen.generate(0)) as robot:
+        frames = robot.head_scan((-40.0, 0.0, 40.0))
+    assert len(frames) == 3
+    axes = [f.T_cw[:3, 2] for f in frames]  # optical axes
+    assert axes[0][1] < axes[1][1] < axes[2][1]  # panning from right to left

@@ -69,10 +69,6 @@ class SimHSR:
         self.gaze: np.ndarray | None = None  # world point the head keeps looking at while moving
         self.settle(0.3)
 
-    @staticmethod
-    def from_seed(seed: int, **kwargs: object) -> SimHSR:
-        return SimHSR(kitchen.generate(seed, **kwargs))  # type: ignore[arg-type]
-
     # ------------------------------------------------------------------ state
 
     @property
