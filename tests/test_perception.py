@@ -153,3 +153,14 @@ def test_perceive_prints_the_scene_as_json_with_algorithm_1_names(tmp_path):
     assert objs and all(set(o) == {"name", "class", "position", "score"} for o in objs)
     assert len({o["name"] for o in objs}) == len(objs)
     assert any(p.suffix == ".png" for p in tmp_path.iterdir())
+
+
+def test_a_handle_is_placed_on_its_bar_not_on_the_centre_of_a_box_widened_by_its_posts():
+    from llmhrc.perception.geometry import bar_front
+    from llmhrc.robot.sim.camera import intrinsics
+
+    depth = np.full((480, 640), 1.0, np.float32)  # the door
+    depth[200:300, 300:312] = 0.955  # the bar, 12 px wide
+    depth[205:210, 312:330] = 0.97  # a post seen from the side widens the box to the right
+    u, v, d = bar_front(depth, (300, 200, 330, 300), intrinsics())
+    assert abs(u - 306) <= 1.5 and abs(v - 250) <= 2 and d == pytest.approx(0.955)

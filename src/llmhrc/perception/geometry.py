@@ -64,6 +64,59 @@ def robust_depth(
     return float(np.median(front if front.size else vals))
 
 
+def _bar_dips(lines: np.ndarray, k: int, standoff: float) -> tuple[list[int], list[float]]:
+    """Per line, the column of the most prominent depth dip (a bar in front of both sides)."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    r = np.where(lines > 0.05, lines, np.inf)
+    n, m = r.shape
+    w = 2 * k
+    pad = np.full((n, w), -np.inf)
+    left = sliding_window_view(np.hstack([pad, r]), w, axis=1)[:, :m].max(axis=2)  # r[x-w .. x-1]
+    right = sliding_window_view(np.hstack([r, pad]), w, axis=1)[:, 1 : m + 1].max(axis=2)  # r[x+1 .. x+w]
+    prominence = np.minimum(left, right) - r
+    prominence[~np.isfinite(prominence) | ~np.isfinite(r)] = -np.inf
+    best = prominence.argmax(axis=1)
+    ok = prominence[np.arange(n), best] > standoff
+    return best[ok].tolist(), r[np.arange(n), best][ok].tolist()
+
+
+def bar_front(
+    depth: np.ndarray, box: tuple[float, float, float, float], K: np.ndarray, *, standoff: float = 0.02
+) -> tuple[float, float, float] | None:
+    """(u, v, d) of a bar's front at the box's middle, from depth alone.
+
+    A handle's box also covers its posts, a knob's its disc, so the box centre can miss the
+    bar. Along the bar, the middle 40% of the box shows the bar in front of the door or
+    disc: on each line across it the bar is the depth dip that stands ``standoff`` or more
+    in front of both sides. Both orientations are tried; the one whose dips line up wins.
+    """
+    h, w = depth.shape
+    x1, y1 = max(0, int(np.floor(box[0]))), max(0, int(np.floor(box[1])))
+    x2, y2 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
+    if x2 - x1 < 3 or y2 - y1 < 3:
+        return None
+    win = depth[y1:y2, x1:x2].astype(float)
+    valid = win[win > 0.05]
+    if not valid.size:
+        return None
+    k = max(2, round(0.02 * K[0, 0] / float(np.median(valid))))  # ~2 cm in pixels
+    best: tuple[int, float, tuple[float, float, float]] | None = None
+    for vertical in (True, False):
+        lines = win if vertical else win.T  # one line across the bar per row (vertical bar)
+        n = lines.shape[0]
+        picks, depths = _bar_dips(lines[int(0.3 * n) : max(int(0.3 * n) + 1, int(0.7 * n))], k, standoff)
+        if len(picks) < 2:
+            continue
+        across, along = float(np.median(picks)) + 0.5, 0.5 * n
+        u, v = (x1 + across, y1 + along) if vertical else (x1 + along, y1 + across)
+        score = (len(picks), -float(np.std(picks)))
+        cand = (score, (u, v, float(np.median(depths))))
+        if best is None or cand[0] > best[0]:
+            best = cand  # type: ignore[assignment]
+    return None if best is None else best[1]
+
+
 def surface_point(box: tuple[float, float, float, float], d: float, K: np.ndarray, T_cw: np.ndarray) -> np.ndarray:
     """World point at the box centre and depth ``d``: the object's surface facing the camera."""
     u, v = (box[0] + box[2]) / 2.0, (box[1] + box[3]) / 2.0

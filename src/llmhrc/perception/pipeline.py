@@ -9,7 +9,7 @@ import numpy as np
 from llmhrc.core import Scene, SceneObject
 from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, KNOB_BAR, Kind, kind_of
 from llmhrc.perception.detection import Detection, Detector
-from llmhrc.perception.geometry import box_size, deproject, robust_depth, surface_point, to_world
+from llmhrc.perception.geometry import bar_front, box_size, deproject, robust_depth, surface_point, to_world
 from llmhrc.perception.labelling import label_left_to_right
 
 HANDLE_RADIUS = 0.011
@@ -77,6 +77,10 @@ def place(det: Detection, frame: object) -> Percept | None:
     if d is None:
         return None
     surf = surface_point(det.box, d, K, T)
+    if kind in (Kind.HANDLE, Kind.KNOB):
+        bar = bar_front(depth, det.box, K, standoff=0.02 if kind is Kind.HANDLE else 0.015)
+        if bar is not None:
+            surf = to_world(deproject(bar[0], bar[1], bar[2], K), T)
     ray = surf - T[:3, 3]
     ray_h = np.array([ray[0], ray[1], 0.0])
     ray_h /= max(float(np.linalg.norm(ray_h)), 1e-9)
