@@ -76,9 +76,14 @@ def _bar_dips(lines: np.ndarray, k: int, standoff: float) -> tuple[list[int], li
     right = sliding_window_view(np.hstack([r, pad]), w, axis=1)[:, 1 : m + 1].max(axis=2)  # r[x+1 .. x+w]
     prominence = np.minimum(left, right) - r
     prominence[~np.isfinite(prominence) | ~np.isfinite(r)] = -np.inf
-    best = prominence.argmax(axis=1)
-    ok = prominence[np.arange(n), best] > standoff
-    return best[ok].tolist(), r[np.arange(n), best][ok].tolist()
+    top = prominence.max(axis=1)
+    picks, depths = [], []
+    for i in np.nonzero(top > standoff)[0]:
+        cols = np.nonzero(prominence[i] >= top[i] - 0.002)[0]  # the middle of a flat-fronted bar
+        c = int(np.median(cols))
+        picks.append(c)
+        depths.append(float(r[i, c]))
+    return picks, depths
 
 
 def bar_front(
@@ -96,24 +101,32 @@ def bar_front(
     x2, y2 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
     if x2 - x1 < 3 or y2 - y1 < 3:
         return None
-    win = depth[y1:y2, x1:x2].astype(float)
-    valid = win[win > 0.05]
+    inner = depth[y1:y2, x1:x2]
+    valid = inner[inner > 0.05]
     if not valid.size:
         return None
     k = max(2, round(0.02 * K[0, 0] / float(np.median(valid))))  # ~2 cm in pixels
-    best: tuple[int, float, tuple[float, float, float]] | None = None
+    best: tuple[tuple[int, float], tuple[float, float, float]] | None = None
     for vertical in (True, False):
-        lines = win if vertical else win.T  # one line across the bar per row (vertical bar)
+        # look 2k pixels past the box across the bar: the door or disc around it lies there
+        if vertical:
+            lo, hi = max(0, x1 - 2 * k), min(w, x2 + 2 * k)
+            lines, start, off = depth[y1:y2, lo:hi].astype(float), lo, x1 - lo
+        else:
+            lo, hi = max(0, y1 - 2 * k), min(h, y2 + 2 * k)
+            lines, start, off = depth[lo:hi, x1:x2].astype(float).T, lo, y1 - lo
         n = lines.shape[0]
-        picks, depths = _bar_dips(lines[int(0.3 * n) : max(int(0.3 * n) + 1, int(0.7 * n))], k, standoff)
-        if len(picks) < 2:
+        band = lines[int(0.3 * n) : max(int(0.3 * n) + 1, int(0.7 * n))]
+        picks, depths = _bar_dips(band, k, standoff)
+        span = (x2 - x1) if vertical else (y2 - y1)
+        kept = [(p, d) for p, d in zip(picks, depths) if off <= p < off + span]  # on the part itself
+        if len(kept) < 2:
             continue
-        across, along = float(np.median(picks)) + 0.5, 0.5 * n
-        u, v = (x1 + across, y1 + along) if vertical else (x1 + along, y1 + across)
-        score = (len(picks), -float(np.std(picks)))
-        cand = (score, (u, v, float(np.median(depths))))
-        if best is None or cand[0] > best[0]:
-            best = cand  # type: ignore[assignment]
+        across, along = start + float(np.median([p for p, _ in kept])) + 0.5, 0.5 * n
+        u, v = (across, y1 + along) if vertical else (x1 + along, across)
+        score = (len(kept), -float(np.std([p for p, _ in kept])))
+        if best is None or score > best[0]:
+            best = (score, (u, v, float(np.median([d for _, d in kept]))))
     return None if best is None else best[1]
 
 
