@@ -10,7 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from llmhrc.core.catalog import Kind, kind_of
+from llmhrc.core.catalog import APPLIANCES, Kind, kind_of
 from llmhrc.perception.detection import Detector
 from llmhrc.perception.metrics import MAP50, MAP50_95, iou, mean_ap
 from llmhrc.perception.pipeline import place
@@ -77,7 +77,7 @@ def marker_points(world: World, cam_pos: np.ndarray) -> dict[str, tuple[str, np.
             centres[name] = (p.cls, object_center(world, name))
     for a in world.spec.appliances:
         centres[f"{a}_handle"] = (f"{a}_handle", world.site_pos(f"{a}_handle"))
-        if f"{a}_knob" in [m.body(b).name for b in range(m.nbody)]:
+        if APPLIANCES[a].has_knob:
             centres[f"{a}_knob"] = (f"{a}_knob", world.site_pos(f"{a}_knob"))
     out = {}
     geomid = np.zeros(1, np.int32)
