@@ -7,7 +7,7 @@ from llmhrc.core.errors import (
     UnknownObjectError,
 )
 from llmhrc.core.geometry import Pose
-from llmhrc.core.plan import MotionCall, SubTask
+from llmhrc.core.plan import MotionCall, Plan, SubTask
 from llmhrc.core.results import Failure, MotionResult
 from llmhrc.core.scene import Scene, SceneObject, TargetName
 
@@ -17,6 +17,7 @@ __all__ = [
     "LlmhrcError",
     "MotionCall",
     "MotionResult",
+    "Plan",
     "Pose",
     "RenderingUnavailableError",
     "Scene",

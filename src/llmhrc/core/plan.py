@@ -30,3 +30,21 @@ class SubTask:
 
     description: str
     calls: tuple[MotionCall, ...] = field(default_factory=tuple)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the planner answers: sub-tasks, each a list of motion calls.
+
+    A short-horizon plan has one sub-task (the command itself); a long-horizon plan
+    has several, run in order.
+    """
+
+    subtasks: tuple[SubTask, ...]
+
+    @property
+    def long_horizon(self) -> bool:
+        return len(self.subtasks) > 1
+
+    def calls(self) -> list[MotionCall]:
+        return [c for st in self.subtasks for c in st.calls]
