@@ -1,0 +1,84 @@
+"""The plan's JSON schema, generated from the skill registry and the scene, and its reader.
+
+Sent as structured output, it restricts every function name to the library and every
+argument to what exists (object names with their suffixes, gripper commands, number
+ranges), so a schema-following model cannot name an unknown function or object.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from llmhrc.core import MotionCall, Plan, SubTask
+from llmhrc.core.plan import GRIPPER_COMMANDS
+from llmhrc.core.scene import SUFFIXES
+from llmhrc.planner.code import PlanParseError
+from llmhrc.skills import BASIC_LIBRARY, Param, SkillSpec
+
+
+def _param_schema(p: Param, names: list[str]) -> dict[str, Any]:
+    if p.kind == "target":
+        return {"enum": ["init", *names, *(n + s for n in names for s in SUFFIXES)]}
+    if p.kind == "object":
+        return {"enum": list(names)}
+    if p.kind == "gripper":
+        return {"anyOf": [{"enum": list(GRIPPER_COMMANDS)}, {"type": "number", "minimum": 0.0, "maximum": 0.13}]}
+    num: dict[str, Any] = {"type": "number"}
+    if p.lower is not None:
+        num["minimum"] = p.lower
+    if p.upper is not None:
+        num["maximum"] = p.upper
+    return num
+
+
+def call_schema(spec: SkillSpec, names: list[str]) -> dict[str, Any]:
+    props: dict[str, Any] = {"function": {"const": spec.name}}
+    props.update({p.name: _param_schema(p, names) for p in spec.params})
+    required = ["function", *(p.name for p in spec.params if p.default is None)]
+    return {"type": "object", "properties": props, "required": required, "additionalProperties": False}
+
+
+def plan_schema(
+    names: Iterable[str], library: Mapping[str, SkillSpec] = BASIC_LIBRARY, max_subtasks: int = 8, max_calls: int = 12
+) -> dict[str, Any]:
+    """JSON schema of ``{"subtasks": [{"description": …, "calls": [{"function": …, …}]}]}``."""
+    names = list(names)
+    call = {"anyOf": [call_schema(s, names) for s in library.values()]}
+    subtask = {
+        "type": "object",
+        "properties": {
+            "description": {"type": "string", "minLength": 1, "maxLength": 120},
+            "calls": {"type": "array", "items": call, "minItems": 1, "maxItems": max_calls},
+        },
+        "required": ["description", "calls"],
+        "additionalProperties": False,
+    }
+    return {
+        "type": "object",
+        "properties": {"subtasks": {"type": "array", "items": subtask, "minItems": 1, "maxItems": max_subtasks}},
+        "required": ["subtasks"],
+        "additionalProperties": False,
+    }
+
+
+def plan_from_json(data: Any, library: Mapping[str, SkillSpec] = BASIC_LIBRARY) -> Plan:
+    """The typed plan of a schema-shaped answer; a ``PlanParseError`` says what is off."""
+    if not isinstance(data, dict) or not isinstance(data.get("subtasks"), list):
+        raise PlanParseError('the answer must be an object {"subtasks": [...]}')
+    subtasks = []
+    for i, st in enumerate(data["subtasks"], start=1):
+        if not isinstance(st, dict) or not isinstance(st.get("calls"), list):
+            raise PlanParseError(f"sub-task {i} must be an object with a 'calls' list")
+        calls = []
+        for j, c in enumerate(st["calls"], start=1):
+            fn = c.get("function") if isinstance(c, dict) else None
+            spec = library.get(fn) if isinstance(fn, str) else None
+            if spec is None:
+                raise PlanParseError(f"sub-task {i}, call {j}: unknown function {fn!r}")
+            given = [p.name in c for p in spec.params]
+            last = max((k for k, g in enumerate(given) if g), default=-1)
+            args = tuple(c.get(p.name, p.default) for p in spec.params[: last + 1])
+            calls.append(MotionCall(spec.name, args))  # type: ignore[arg-type]
+        subtasks.append(SubTask(str(st.get("description", "")), tuple(calls)))
+    return Plan(tuple(subtasks))
