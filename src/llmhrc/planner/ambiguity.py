@@ -1,0 +1,69 @@
+"""Ambiguity is detected, not left to the model: "the cup" among three cups is a question.
+
+Position and ordinal words resolve through Algorithm 1's labels (``cup1`` is the
+leftmost as the robot sees it): "the left cup" → ``cup1``, "the middle cup" → ``cup2``
+of three, "the second cup" → ``cup2``, "the right cup" → the last.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from llmhrc.core import Scene
+from llmhrc.planner.prompt import AMBIGUITY_QUESTION
+
+SYNONYMS = {"mug": "cup", "glass": "cup", "fruit": "apple", "dish": "plate", "box": "storage_box"}
+ORDINALS = {"first": 1, "second": 2, "third": 3, "fourth": 4, "1st": 1, "2nd": 2, "3rd": 3}
+LEFT = {"left", "leftmost"}
+RIGHT = {"right", "rightmost", "last"}
+MIDDLE = {"middle", "center", "centre"}
+
+
+@dataclass(frozen=True)
+class Clarification:
+    """The question to put to the user, with the labels they may choose from."""
+
+    question: str
+    choices: tuple[str, ...]
+    cls: str
+
+
+def _index(word: str, n: int) -> int | None:
+    if word in LEFT:
+        return 1
+    if word in RIGHT:
+        return n
+    if word in MIDDLE:
+        return (n + 1) // 2 if n % 2 else None
+    k = ORDINALS.get(word)
+    return k if k is not None and k <= n else None
+
+
+def resolve_references(command: str, scene: Scene) -> tuple[str, Clarification | None]:
+    """Rewrite resolvable references to labels; or return the question for an ambiguous one.
+
+    Returns (command with "the middle cup" → "cup2" etc., None) or (command, Clarification).
+    Plurals ("the cups") and explicit labels ("cup2") are not ambiguous.
+    """
+    counts = scene.counts()
+    tokens = [(m.group(0).lower(), m.start(), m.end()) for m in re.finditer(r"\w+", command)]
+    edits: list[tuple[int, int, str]] = []
+    for i, (word, _start, end) in enumerate(tokens):
+        cls = SYNONYMS.get(word, word)
+        n = counts.get(cls, 0)
+        if n < 2:
+            continue  # unique, absent, a plural ("cups") or a label ("cup2")
+        before = tokens[max(0, i - 2) : i]
+        hits = [(j, k) for j, (w, _, _) in enumerate(before) if (k := _index(w, n)) is not None]
+        if not hits:
+            return command, Clarification(AMBIGUITY_QUESTION, tuple(f"{cls}{k}" for k in range(1, n + 1)), cls)
+        j, k = hits[-1]
+        first = i - len(before) + j
+        if first > 0 and tokens[first - 1][0] == "the":
+            first -= 1
+        edits.append((tokens[first][1], end, f"{cls}{k}"))
+    out = command
+    for start, end, label in sorted(edits, reverse=True):
+        out = out[:start] + label + out[end:]
+    return out, None
