@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from llmhrc.core.catalog import APPLIANCES, all_classes
-from llmhrc.robot.sim import kitchen
+from llmhrc.robot.sim import hsr_model, kitchen
 from llmhrc.robot.sim.camera import HeadCamera
 from llmhrc.robot.sim.world import World
 
@@ -80,10 +80,7 @@ def place_camera(world: World, rng: np.random.Generator) -> None:
     for n, v in (("base_x", x), ("base_y", y), ("base_yaw", yaw), ("arm_lift", lift), ("torso_lift", lift / 2)):
         d.qpos[world.qadr[n]] = v
     mujoco.mj_forward(m, d)
-    cam = d.cam_xpos[m.camera("head_rgbd").id]
-    dv = look - cam
-    pan = float(np.arctan2(dv[1], dv[0]) - yaw)
-    tilt = float(np.arctan2(dv[2], np.hypot(dv[0], dv[1])))
+    pan, tilt = hsr_model.head_pan_tilt(d.cam_xpos[m.camera("head_rgbd").id], yaw, look)
     d.qpos[world.qadr["head_pan"]] = np.clip(pan, -1.5, 1.5)
     d.qpos[world.qadr["head_tilt"]] = np.clip(tilt, -1.2, 0.3)
     mujoco.mj_forward(m, d)

@@ -178,6 +178,14 @@ def robot_body_xml(*, ik_only: bool = False, base_x_max: float = 3.0) -> str:
     </body>"""
 
 
+def head_pan_tilt(origin: np.ndarray, base_yaw: float, target: np.ndarray) -> tuple[float, float]:
+    """Head pan (relative to the base) and tilt (positive up) that look from ``origin`` at ``target``."""
+    d = np.asarray(target, dtype=float) - np.asarray(origin, dtype=float)
+    pan = float(np.arctan2(d[1], d[0]) - base_yaw)
+    pan = (pan + np.pi) % (2 * np.pi) - np.pi
+    return pan, float(np.arctan2(d[2], np.hypot(d[0], d[1])))
+
+
 def robot_actuators_xml() -> str:
     """Position servos for every joint; one force-limited servo drives both fingers."""
     out = []

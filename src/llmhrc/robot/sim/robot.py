@@ -15,7 +15,7 @@ import numpy as np
 
 from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
 from llmhrc.core.catalog import APPLIANCES, HANDLE_DEPTH, TABLE_HEIGHT, Kind, kind_of
-from llmhrc.core.geometry import axis_angle, mat_to_quat, rot_z
+from llmhrc.core.geometry import axis_angle, mat_to_quat, rot_z, rotation_angle
 from llmhrc.core.plan import GRIPPER_COMMANDS
 from llmhrc.robot.base import CameraFrame
 from llmhrc.robot.sim import hsr_model, kitchen
@@ -220,7 +220,7 @@ class SimHSR:
                 if not lo <= p[axis] <= hi:
                     return None, f"target {np.round(p, 3).tolist()} is outside the workspace"
             dist = float(np.linalg.norm(goal.p - prev.p))
-            ang = float(np.arccos(np.clip((np.trace(prev.rotation.T @ goal.rotation) - 1) / 2, -1, 1)))
+            ang = rotation_angle(prev.rotation, goal.rotation)
             n = max(1, int(np.ceil(max(dist / step, ang / rot_step))))
             waypoints += [_interpolate(prev, goal, k / n) for k in range(1, n + 1)]
             prev = goal
@@ -566,11 +566,7 @@ class SimHSR:
         # the pan axis stands over the base centre; the camera sits about 0.2 m above the tilt axis
         c, s = np.cos(byaw), np.sin(byaw)
         origin = np.array([bx + 0.02 * c, by + 0.02 * s, cam[2]])
-        d = p - origin
-        pan = float(np.arctan2(d[1], d[0]) - byaw)
-        pan = (pan + np.pi) % (2 * np.pi) - np.pi
-        tilt = float(np.arctan2(d[2], np.hypot(d[0], d[1])))
-        return pan, tilt
+        return hsr_model.head_pan_tilt(origin, byaw, p)
 
     def _aim_head(self, p: np.ndarray) -> None:
         """Start turning the head towards ``p`` (clipped to its limits) without waiting."""
@@ -611,7 +607,7 @@ class SimHSR:
 def _interpolate(a: Pose, b: Pose, s: float) -> Pose:
     p = a.p + (b.p - a.p) * s
     r_rel = a.rotation.T @ b.rotation
-    ang = float(np.arccos(np.clip((np.trace(r_rel) - 1) / 2, -1, 1)))
+    ang = rotation_angle(a.rotation, b.rotation)
     if ang < 1e-6:
         return Pose.from_matrix(p, b.rotation)
     axis = np.array([r_rel[2, 1] - r_rel[1, 2], r_rel[0, 2] - r_rel[2, 0], r_rel[1, 0] - r_rel[0, 1]])
