@@ -24,6 +24,7 @@ class Kind(StrEnum):
 
 DOOR_THICKNESS = 0.02
 HANDLE_STANDOFF = 0.045  # handle axis in front of the door's outer face
+HANDLE_RADIUS = 0.011  # the handle bar's
 # so every handle's axis stands this far in front of its door's hinge line
 HANDLE_DEPTH = DOOR_THICKNESS + HANDLE_STANDOFF
 

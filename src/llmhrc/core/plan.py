@@ -8,6 +8,7 @@ ArgValue = str | float | int
 
 # the named commands of gripper_control (besides a width in metres)
 GRIPPER_COMMANDS = ("open", "close", "close_low")
+GRIPPER_MAX_WIDTH = 0.13  # metres between the fingers, fully open (the HSR's)
 
 
 @dataclass(frozen=True)

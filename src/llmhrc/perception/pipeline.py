@@ -7,12 +7,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmhrc.core import Scene, SceneObject
-from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, KNOB_BAR, Kind, kind_of
+from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, HANDLE_RADIUS, KNOB_BAR, Kind, kind_of
 from llmhrc.perception.detection import Detection, Detector
 from llmhrc.perception.geometry import bar_front, box_size, deproject, robust_depth, surface_point, to_world
 from llmhrc.perception.labelling import label_left_to_right
 
-HANDLE_RADIUS = 0.011
 TRACK_RADIUS = 0.10  # a re-detection this close keeps its label
 
 

@@ -11,7 +11,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from llmhrc.core import MotionCall, Plan, SubTask
-from llmhrc.core.plan import GRIPPER_COMMANDS
+from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 from llmhrc.core.scene import SUFFIXES
 from llmhrc.planner.code import PlanParseError
 from llmhrc.skills import BASIC_LIBRARY, Param, SkillSpec
@@ -23,7 +23,12 @@ def _param_schema(p: Param, names: list[str]) -> dict[str, Any]:
     if p.kind == "object":
         return {"enum": list(names)}
     if p.kind == "gripper":
-        return {"anyOf": [{"enum": list(GRIPPER_COMMANDS)}, {"type": "number", "minimum": 0.0, "maximum": 0.13}]}
+        return {
+            "anyOf": [
+                {"enum": list(GRIPPER_COMMANDS)},
+                {"type": "number", "minimum": 0.0, "maximum": GRIPPER_MAX_WIDTH},
+            ]
+        }
     num: dict[str, Any] = {"type": "number"}
     if p.lower is not None:
         num["minimum"] = p.lower

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from llmhrc.core import InvalidArgumentError, MotionCall, UnknownObjectError
-from llmhrc.core.plan import GRIPPER_COMMANDS
+from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 
 
 @dataclass(frozen=True)
@@ -125,8 +125,8 @@ def bind(call: MotionCall, known_objects: list[str] | None = None) -> dict[str, 
                     raise InvalidArgumentError(
                         f"{call}: use one of {', '.join(GRIPPER_COMMANDS)} or a width in metres"
                     ) from None
-            if not isinstance(v, str) and not 0.0 <= float(v) <= 0.13:
-                raise InvalidArgumentError(f"{call}: gripper width must be 0 to 0.13 m")
+            if not isinstance(v, str) and not 0.0 <= float(v) <= GRIPPER_MAX_WIDTH:
+                raise InvalidArgumentError(f"{call}: gripper width must be 0 to {GRIPPER_MAX_WIDTH:g} m")
         else:
             if not isinstance(v, str):
                 raise InvalidArgumentError(f"{call}: {p.name} must be an object name ({p.doc})")

@@ -13,13 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from llmhrc.core.plan import GRIPPER_MAX_WIDTH
+
 CAMERA_WIDTH = 640
 CAMERA_HEIGHT = 480
 CAMERA_HFOV_DEG = 58.0
 CAMERA_FY = (CAMERA_WIDTH / 2.0) / np.tan(np.radians(CAMERA_HFOV_DEG / 2.0))
 CAMERA_FOVY_DEG = float(np.degrees(2.0 * np.arctan((CAMERA_HEIGHT / 2.0) / CAMERA_FY)))
 
-FINGER_MAX = 0.065  # each finger's travel from the centre: gap 0 … 0.13 m
+FINGER_MAX = GRIPPER_MAX_WIDTH / 2  # each finger's travel from the centre
 GRASP_SITE_DEPTH = 0.055  # grasp site ahead of the palm, along the approach axis
 FINGERTIP_DEPTH = 0.08
 BASE_RADIUS = 0.215

@@ -285,7 +285,7 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
     if name == "cabinet":
         walls.append(_box((D / 2 - t, W / 2 - t, t / 2), (D / 2, 0, H / 2), f, rgba))  # shelf
     dt, hl, so = g.door_thickness, g.handle_half_length, g.handle_standoff
-    hr = 0.011
+    hr = catalog.HANDLE_RADIUS
     if g.hinge == "left":
         lo = -0.045 if g.push_latch else 0.0
         hi = 0.005 if g.push_latch else g.open_limit

@@ -16,7 +16,7 @@ import numpy as np
 from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
 from llmhrc.core.catalog import APPLIANCES, HANDLE_DEPTH, TABLE_HEIGHT, Kind, kind_of
 from llmhrc.core.geometry import axis_angle, mat_to_quat, rot_z, rotation_angle
-from llmhrc.core.plan import GRIPPER_COMMANDS
+from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 from llmhrc.robot.base import CameraFrame
 from llmhrc.robot.sim import hsr_model, kitchen
 from llmhrc.robot.sim.camera import HeadCamera
@@ -281,13 +281,17 @@ class SimHSR:
             return MotionResult.failed(Failure.TIMEOUT, f"{what}: stopped {err * 1000:.0f} mm short", res.duration)
         return res
 
-    def _retreat_poses(self, back: float = 0.08, up: float = 0.03) -> list[Pose]:
-        cur = self.end_effector_pose()
-        a = cur.rotation[:, 2].copy()
+    def _approach(self, pose: Pose) -> np.ndarray:
+        """The hand's approach axis projected on the floor (the base's heading if it points down)."""
+        a = pose.rotation[:, 2].copy()
         a[2] = 0.0
         if np.linalg.norm(a) < 1e-6:
             a = facing(self.base_pose()[2])
-        a /= np.linalg.norm(a)
+        return a / np.linalg.norm(a)
+
+    def _retreat_poses(self, back: float = 0.08, up: float = 0.03) -> list[Pose]:
+        cur = self.end_effector_pose()
+        a = self._approach(cur)
         return [Pose.from_matrix(cur.p - a * back + np.array([0, 0, up]), cur.rotation)]
 
     # ------------------------------------------------------------------ the basic library
@@ -378,10 +382,12 @@ class SimHSR:
             if command not in GRIPPER_COMMANDS:
                 raise InvalidArgumentError(
                     f"gripper_control({command!r}): use one of {', '.join(GRIPPER_COMMANDS)} "
-                    "or a width in metres (0 to 0.13)"
+                    f"or a width in metres (0 to {GRIPPER_MAX_WIDTH:g})"
                 )
-        elif not 0.0 <= float(command) <= 2 * hsr_model.FINGER_MAX:
-            raise InvalidArgumentError(f"gripper_control({command}): width must be between 0 and 0.13 m")
+        elif not 0.0 <= float(command) <= GRIPPER_MAX_WIDTH:
+            raise InvalidArgumentError(
+                f"gripper_control({command}): width must be between 0 and {GRIPPER_MAX_WIDTH:g} m"
+            )
         t0 = self.time
         force = 8.0 if command == "close_low" else 25.0
         m.actuator_forcerange[act] = (-force, force)
@@ -452,9 +458,7 @@ class SimHSR:
             raise InvalidArgumentError(f"base_cycle_move: angle {angle} deg must be between 1 and 120 in size")
         cur = self.end_effector_pose()
         self.gaze = cur.p
-        a = cur.rotation[:, 2].copy()
-        a[2] = 0.0
-        a /= np.linalg.norm(a)
+        a = self._approach(cur)
         left = np.array([-a[1], a[0], 0.0])
         side = 1.0 if angle > 0 else -1.0
         center = cur.p + side * radius * left + HANDLE_DEPTH * a
