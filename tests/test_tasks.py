@@ -68,7 +68,7 @@ def test_success_predicates_read_the_true_state():
     spec = tasks.TASKS["warm_up_apple"].scene_spec(0)
     world = World(spec)
     ok, why = tasks.TASKS["warm_up_apple"].success(world)
-    assert not ok and "apple not in the microwave" in why
+    assert not ok and "apple is not in the microwave" in why and "not powered on" in why
     m, d = world.model, world.data
     # put the apple in the cavity, close the door, turn the knob: all by hand
     g = APPLIANCES["microwave"]

@@ -147,6 +147,9 @@ KNOB_DISC_RADIUS = 0.028
 KNOB_DISC_DEPTH = 0.012
 KNOB_BAR = (0.015, 0.008, 0.028)  # half sizes: out of the panel, across, along
 KNOB_ON = 1.05  # 60 degrees
+# a door counts as open past DOOR_OPEN (wide enough to put an apple in), closed below DOOR_CLOSED
+DOOR_OPEN = 1.2  # ~69 degrees
+DOOR_CLOSED = 0.06  # ~3.4 degrees
 KNOB_LIMIT = 1.9
 
 TABLE_HEIGHT = 0.72

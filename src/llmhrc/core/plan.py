@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from llmhrc.core.goals import Goal
+
 ArgValue = str | float | int
 
 # the named commands of gripper_control (besides a width in metres)
@@ -38,10 +40,12 @@ class Plan:
     """What the planner answers: sub-tasks, each a list of motion calls.
 
     A short-horizon plan has one sub-task (the command itself); a long-horizon plan
-    has several, run in order.
+    has several, run in order. ``goal`` is what the task it was planned for should
+    leave true, when known (the feasibility checker and the simulator read it).
     """
 
     subtasks: tuple[SubTask, ...]
+    goal: Goal = ()
 
     @property
     def long_horizon(self) -> bool:

@@ -17,7 +17,9 @@ from llmhrc.planner.code import PlanParseError
 from llmhrc.skills import BASIC_LIBRARY, Param, SkillSpec
 
 
-def _param_schema(p: Param, names: list[str]) -> dict[str, Any]:
+def _param_schema(p: Param, names: list[str], skills: list[str]) -> dict[str, Any]:
+    if p.kind == "skill":
+        return {"enum": list(skills)}
     if p.kind == "target":
         return {"enum": ["init", *names, *(n + s for n in names for s in SUFFIXES)]}
     if p.kind == "object":
@@ -37,19 +39,26 @@ def _param_schema(p: Param, names: list[str]) -> dict[str, Any]:
     return num
 
 
-def call_schema(spec: SkillSpec, names: list[str]) -> dict[str, Any]:
+def call_schema(spec: SkillSpec, names: list[str], skills: Iterable[str] = ()) -> dict[str, Any]:
     props: dict[str, Any] = {"function": {"const": spec.name}}
-    props.update({p.name: _param_schema(p, names) for p in spec.params})
+    props.update({p.name: _param_schema(p, names, list(skills)) for p in spec.params})
     required = ["function", *(p.name for p in spec.params if p.default is None)]
     return {"type": "object", "properties": props, "required": required, "additionalProperties": False}
 
 
 def plan_schema(
-    names: Iterable[str], library: Mapping[str, SkillSpec] = BASIC_LIBRARY, max_subtasks: int = 8, max_calls: int = 12
+    names: Iterable[str],
+    library: Mapping[str, SkillSpec] = BASIC_LIBRARY,
+    skills: Iterable[str] = (),
+    max_subtasks: int = 8,
+    max_calls: int = 12,
 ) -> dict[str, Any]:
-    """JSON schema of ``{"subtasks": [{"description": …, "calls": [{"function": …, …}]}]}``."""
-    names = list(names)
-    call = {"anyOf": [call_schema(s, names) for s in library.values()]}
+    """JSON schema of ``{"subtasks": [{"description": …, "calls": [{"function": …, …}]}]}``.
+
+    ``skills`` are the learned skills' names, the only values ``dmp_publish`` may take.
+    """
+    names, skills = list(names), list(skills)
+    call = {"anyOf": [call_schema(s, names, skills) for s in library.values()]}
     subtask = {
         "type": "object",
         "properties": {
@@ -81,9 +90,22 @@ def plan_from_json(data: Any, library: Mapping[str, SkillSpec] = BASIC_LIBRARY) 
             spec = library.get(fn) if isinstance(fn, str) else None
             if spec is None:
                 raise PlanParseError(f"sub-task {i}, call {j}: unknown function {fn!r}")
-            given = [p.name in c for p in spec.params]
-            last = max((k for k, g in enumerate(given) if g), default=-1)
-            args = tuple(c.get(p.name, p.default) for p in spec.params[: last + 1])
-            calls.append(MotionCall(spec.name, args))  # type: ignore[arg-type]
+            where = f"sub-task {i}, call {j} ({fn})"
+            extra = sorted(set(c) - {"function", *(p.name for p in spec.params)})
+            if extra:
+                raise PlanParseError(f"{where}: unknown argument(s) {', '.join(map(repr, extra))}; {spec.signature()}")
+            args: list[str | float] = []
+            for p in spec.params:
+                v = c.get(p.name, p.default)
+                if v is None:
+                    raise PlanParseError(f"{where}: missing argument {p.name!r}; {spec.signature()}")
+                if isinstance(v, bool) or not isinstance(v, str | int | float):
+                    raise PlanParseError(f"{where}: {p.name} must be a name or a number, not {type(v).__name__}")
+                args.append(v)
+            while args and len(args) > len([p for p in spec.params if p.default is None]):
+                if args[-1] != spec.params[len(args) - 1].default or spec.params[len(args) - 1].name in c:
+                    break
+                args.pop()  # drop trailing defaults the model did not write
+            calls.append(MotionCall(spec.name, tuple(args)))
         subtasks.append(SubTask(str(st.get("description", "")), tuple(calls)))
     return Plan(tuple(subtasks))

@@ -6,6 +6,7 @@ from ``BASIC_LIBRARY``; ``bind`` checks a ``MotionCall`` against it.
 
 from __future__ import annotations
 
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 
 from llmhrc.core import InvalidArgumentError, MotionCall, UnknownObjectError
@@ -17,8 +18,8 @@ class Param:
     """One argument.
 
     ``kind``: ``target`` (an object name, optionally with ``_above``/``_inside``, or
-    ``init``), ``object`` (an object name), ``gripper`` (a command or a width in metres)
-    or ``number``.
+    ``init``), ``object`` (an object name), ``gripper`` (a command or a width in metres),
+    ``number`` or ``skill`` (a learned skill's name).
     """
 
     name: str
@@ -92,17 +93,25 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
 }
 
 
-def bind(call: MotionCall, known_objects: list[str] | None = None) -> dict[str, float | str]:
-    """Check ``call`` against the library and return its arguments by name.
+def bind(
+    call: MotionCall,
+    known_objects: Collection[str] | None = None,
+    *,
+    library: Mapping[str, SkillSpec] = BASIC_LIBRARY,
+    skills: Collection[str] = (),
+) -> dict[str, float | str]:
+    """Check ``call`` against ``library`` and return its arguments by name.
+
+    ``known_objects`` (when given) are the scene's names; ``skills`` the learned skills'
+    names that ``dmp_publish`` may play.
 
     Raises:
         InvalidArgumentError: unknown function, wrong number or kind of argument.
+        UnknownObjectError: an object the scene does not hold.
     """
-    spec = BASIC_LIBRARY.get(call.name)
+    spec = library.get(call.name)
     if spec is None:
-        raise InvalidArgumentError(
-            f"unknown motion function {call.name!r}; the basic library has {', '.join(BASIC_LIBRARY)}"
-        )
+        raise InvalidArgumentError(f"unknown motion function {call.name!r}; the library has {', '.join(library)}")
     required = [p for p in spec.params if p.default is None]
     if not len(required) <= len(call.args) <= len(spec.params):
         raise InvalidArgumentError(f"{call}: {spec.signature()} takes {len(required)} to {len(spec.params)} arguments")
@@ -127,6 +136,10 @@ def bind(call: MotionCall, known_objects: list[str] | None = None) -> dict[str, 
                     ) from None
             if not isinstance(v, str) and not 0.0 <= float(v) <= GRIPPER_MAX_WIDTH:
                 raise InvalidArgumentError(f"{call}: gripper width must be 0 to {GRIPPER_MAX_WIDTH:g} m")
+        elif p.kind == "skill":
+            if not isinstance(v, str) or v not in skills:
+                known = ", ".join(sorted(skills)) or "none yet"
+                raise InvalidArgumentError(f"{call}: no learned skill {v!r}; learned skills: {known}")
         else:
             if not isinstance(v, str):
                 raise InvalidArgumentError(f"{call}: {p.name} must be an object name ({p.doc})")

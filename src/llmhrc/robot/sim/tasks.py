@@ -1,8 +1,9 @@
 """The paper's tasks in simulation: scene requirements, the paper's own motion sequence, success.
 
-``reference_sequence`` is the motion-function sequence of the paper's section IV for
-each task, written against the scene's names; ``success`` reads the simulator's true
-state. Door angles are radians (0 = closed); a knob is on past ``KNOB_ON``.
+``sequence`` builds the motion-function sequence of the paper's section IV for each
+task against the scene's names; ``goal`` says what must hold after it, as predicates
+(``core.goals``) that ``holds`` checks on the simulator's true state. Door angles are
+radians (0 = closed); a knob is on past ``KNOB_ON``.
 """
 
 from __future__ import annotations
@@ -13,14 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmhrc.core import MotionCall, Scene, SubTask
-from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, KNOB_ON
+from llmhrc.core.catalog import APPLIANCES, CONTAINERS, DOOR_CLOSED, DOOR_OPEN, GRASPABLES, KNOB_ON
 from llmhrc.core.geometry import rot_z
+from llmhrc.core.goals import Goal, Predicate
 from llmhrc.robot.sim import kitchen
-from llmhrc.robot.sim.truth import object_center
+from llmhrc.robot.sim.truth import object_center, true_scene
 from llmhrc.robot.sim.world import World
 
-DOOR_OPEN = 1.2  # ~69 degrees: wide enough to put an apple in
-DOOR_CLOSED = 0.06  # ~3.4 degrees
 OPEN_ANGLE_DEG = 88.0  # how far base_cycle_move swings a door open
 KNOB_TURN_DEG = 90.0
 
@@ -85,21 +85,23 @@ class SimTask:
     """One of the paper's tasks.
 
     Attributes:
-        exclusive: classes the scene holds exactly as many of as ``required`` lists.
         id: task id, e.g. ``warm_up_apple``.
         command: the natural-language command a user would give.
         required: object classes the scene must contain.
-        door_angles: initial door angles.
         sequence: builds the paper's motion sequence (sub-tasks) for a scene.
-        success: the goal predicate on the simulator's true state; returns (ok, why not).
+        goal: the task's goal for a scene, as predicates (``core.goals``); the simulator
+            checks them on its true state (``success``), the planner's feasibility
+            checker on its symbolic state.
+        door_angles: initial door angles.
         needs_hrc: the basic library cannot do it (the paper's one-shot tasks).
+        exclusive: classes the scene holds exactly as many of as ``required`` lists.
     """
 
     id: str
     command: str
     required: tuple[str, ...]
     sequence: Callable[[Scene], list[SubTask]]
-    success: Callable[[World], tuple[bool, str]]
+    goal: Callable[[Scene], Goal]
     door_angles: dict[str, float] = field(default_factory=dict)
     needs_hrc: bool = False
     exclusive: tuple[str, ...] = ()
@@ -107,6 +109,42 @@ class SimTask:
     def scene_spec(self, seed: int) -> kitchen.SceneSpec:
         """The randomised scene for one trial of this task."""
         return kitchen.generate(seed, required=self.required, door_angles=self.door_angles, exclusive=self.exclusive)
+
+    def open_doors(self) -> tuple[str, ...]:
+        """Appliances whose door starts open in this task's scenes."""
+        return tuple(a for a, ang in self.door_angles.items() if ang > DOOR_CLOSED)
+
+    def success(self, world: World) -> tuple[bool, str]:
+        """Does the goal hold in the simulator's true state? (ok, what does not)"""
+        return goal_holds(world, self.goal(true_scene(world)))
+
+
+def holds(world: World, p: Predicate) -> tuple[bool, str]:
+    """Does one goal predicate hold in the simulator? (ok, why not)"""
+    if p.name in ("door_open", "door_closed"):
+        (a,) = p.args
+        ang = door_angle(world, a)
+        ok = ang >= DOOR_OPEN if p.name == "door_open" else ang <= DOOR_CLOSED
+        return ok, "" if ok else f"{a} door at {np.degrees(ang):.0f} deg"
+    if p.name == "powered":
+        (a,) = p.args
+        ang = knob_angle(world, a)
+        return ang >= KNOB_ON, "" if ang >= KNOB_ON else f"{a} not powered on (knob at {np.degrees(ang):.0f} deg)"
+    a, b = p.args
+    if p.name == "inside":
+        ok = inside_appliance(world, a, b) if b in APPLIANCES else on_top_of(world, a, b, inside=True)
+        return ok, "" if ok else f"{a} is not in the {b}"
+    ok = on_top_of(world, a, b) and upright(world, a, 30.0)
+    return ok, "" if ok else f"{a} is not on {b}"
+
+
+def goal_holds(world: World, goal: Goal) -> tuple[bool, str]:
+    """All of ``goal`` in the simulator; the reasons for each predicate that fails."""
+    reasons = [why for ok, why in (holds(world, p) for p in goal) if not ok]
+    return not reasons, "; ".join(reasons)
+
+
+P = Predicate
 
 
 def _c(name: str, *args: object) -> MotionCall:
@@ -159,31 +197,21 @@ def _put_stack(scene: Scene) -> list[SubTask]:
     ]
 
 
-def _put_stack_success(world: World) -> tuple[bool, str]:
-    cups = sorted(n for n, p in world.spec.objects.items() if p.cls == "cup")
-    reasons = []
-    for a, b in (("apple", "plate"), (cups[0], cups[1])):
-        if not (on_top_of(world, a, b) and upright(world, a, 30.0)):
-            reasons.append(f"{a} is not on {b}")
-    return not reasons, "; ".join(reasons)
+def _put_stack_goal(scene: Scene) -> Goal:
+    cups = sorted(o.name for o in scene.of_class("cup"))
+    return (P("on", ("apple", "plate")), P("on", (cups[0], cups[1])))
 
 
-def _door_success(appliance: str, want_open: bool) -> Callable[[World], tuple[bool, str]]:
-    def check(world: World) -> tuple[bool, str]:
-        ang = door_angle(world, appliance)
-        ok = ang >= DOOR_OPEN if want_open else ang <= DOOR_CLOSED
-        return ok, "" if ok else f"{appliance} door at {np.degrees(ang):.0f} deg"
+def _heat_goal(appliance: str) -> Callable[[Scene], Goal]:
+    return lambda scene: (
+        P("inside", ("apple", appliance)),
+        P("door_closed", (appliance,)),
+        P("powered", (appliance,)),
+    )
 
-    return check
 
-
-def _power_success(appliance: str) -> Callable[[World], tuple[bool, str]]:
-    def check(world: World) -> tuple[bool, str]:
-        ang = knob_angle(world, appliance)
-        ok = ang >= KNOB_ON
-        return ok, "" if ok else f"{appliance} knob at {np.degrees(ang):.0f} deg"
-
-    return check
+def _fixed(*preds: Predicate) -> Callable[[Scene], Goal]:
+    return lambda scene: tuple(preds)
 
 
 def _warm_up(scene: Scene) -> list[SubTask]:
@@ -205,20 +233,6 @@ def _roast(scene: Scene) -> list[SubTask]:
     ]
 
 
-def _heat_success(appliance: str) -> Callable[[World], tuple[bool, str]]:
-    def check(world: World) -> tuple[bool, str]:
-        reasons = []
-        if not inside_appliance(world, "apple", appliance):
-            reasons.append(f"apple not in the {appliance}")
-        if door_angle(world, appliance) > DOOR_CLOSED:
-            reasons.append(f"{appliance} door open ({np.degrees(door_angle(world, appliance)):.0f} deg)")
-        if knob_angle(world, appliance) < KNOB_ON:
-            reasons.append(f"{appliance} not powered on")
-        return not reasons, "; ".join(reasons)
-
-    return check
-
-
 def _clean_targets(names: list[str], cls_of: Callable[[str], str]) -> list[str]:
     return sorted(n for n in names if cls_of(n) in ("cup", "bottle"))
 
@@ -230,17 +244,13 @@ def _clean(scene: Scene) -> list[SubTask]:
     return out
 
 
-def _clean_success(world: World) -> tuple[bool, str]:
-    names = _clean_targets(list(world.spec.objects), lambda n: world.spec.objects[n].cls)
-    left = [n for n in names if not on_top_of(world, n, "storage_box", inside=True)]
-    return not left, "" if not left else f"still on the table: {', '.join(left)}"
+def _clean_goal(scene: Scene) -> Goal:
+    return tuple(P("inside", (n, "storage_box")) for n in _clean_targets(scene.names(), lambda n: scene.get(n).cls))
 
 
-def _single(
-    task_id: str, command: str, calls: list[MotionCall], success: Callable[[World], tuple[bool, str]], **kwargs: object
-) -> SimTask:
+def _single(task_id: str, command: str, calls: list[MotionCall], goal: Predicate, **kwargs: object) -> SimTask:
     """A short-horizon task: one sub-task whose description is the command itself."""
-    return SimTask(task_id, command, (), lambda s: [SubTask(command, tuple(calls))], success, **kwargs)  # type: ignore[arg-type]
+    return SimTask(task_id, command, (), lambda s: [SubTask(command, tuple(calls))], _fixed(goal), **kwargs)  # type: ignore[arg-type]
 
 
 TASKS: dict[str, SimTask] = {
@@ -251,32 +261,32 @@ TASKS: dict[str, SimTask] = {
             "put the apple on the plate and stack the cups",
             ("apple", "plate", "cup", "cup"),
             _put_stack,
-            _put_stack_success,
+            _put_stack_goal,
         ),
-        _single("open_microwave", "open the microwave", open_sequence("microwave"), _door_success("microwave", True)),
+        _single("open_microwave", "open the microwave", open_sequence("microwave"), P("door_open", ("microwave",))),
         _single(
             "close_microwave",
             "close the microwave",
             close_sequence("microwave"),
-            _door_success("microwave", False),
+            P("door_closed", ("microwave",)),
             door_angles={"microwave": np.radians(OPEN_ANGLE_DEG)},
         ),
         _single(
-            "power_on_microwave", "power on the microwave", power_on_sequence("microwave"), _power_success("microwave")
+            "power_on_microwave", "power on the microwave", power_on_sequence("microwave"), P("powered", ("microwave",))
         ),
-        SimTask("warm_up_apple", "warm up the apple", ("apple",), _warm_up, _heat_success("microwave")),
+        SimTask("warm_up_apple", "warm up the apple", ("apple",), _warm_up, _heat_goal("microwave")),
         SimTask(
             "clean_table",
             "clean the table",
             ("cup", "bottle", "bottle", "storage_box"),
             _clean,
-            _clean_success,
+            _clean_goal,
             exclusive=("cup", "bottle"),
         ),
-        _single("open_oven", "open the oven", open_sequence("oven"), _door_success("oven", True), needs_hrc=True),
+        _single("open_oven", "open the oven", open_sequence("oven"), P("door_open", ("oven",)), needs_hrc=True),
         _single(
-            "open_cabinet", "open the cabinet", open_sequence("cabinet"), _door_success("cabinet", True), needs_hrc=True
+            "open_cabinet", "open the cabinet", open_sequence("cabinet"), P("door_open", ("cabinet",)), needs_hrc=True
         ),
-        SimTask("roast_apple", "roast the apple", ("apple",), _roast, _heat_success("oven"), needs_hrc=True),
+        SimTask("roast_apple", "roast the apple", ("apple",), _roast, _heat_goal("oven"), needs_hrc=True),
     )
 }

@@ -1,0 +1,337 @@
+"""Feasibility: does a plan reach its goal if every motion and every percept were perfect?
+
+A symbolic world model of the kitchen (where the hand is, what it holds, where each
+object lies, which doors are open or latched, which devices are powered) and, for each
+motion function, its preconditions and effects. ``check`` runs a plan through it: the
+paper's "feasibility". Preconditions are always checked; the goal when it is known.
+
+The rules say what the basic library can and cannot do, e.g. ``base_cycle_move``
+swings about a vertical axis, so it cannot open the oven's bottom-hinged door, and a
+push-to-open cabinet does not open by pulling its handle — the paper's HRC tasks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
+
+from llmhrc.core import MotionCall, Plan, Scene
+from llmhrc.core.catalog import APPLIANCES, DOOR_OPEN, GRASPABLES, KNOB_ON, Kind, kind_of
+from llmhrc.core.goals import Goal, Predicate, format_goal
+from llmhrc.core.plan import GRIPPER_COMMANDS
+from llmhrc.core.scene import TargetName, class_of_label
+from llmhrc.skills import LearnedSkill
+
+RADIUS_TOLERANCE = 0.3  # base_cycle_move's radius may be off the hinge-to-handle distance by this fraction
+OPEN_SWING_DEG = math.degrees(DOOR_OPEN)
+KNOB_ON_DEG = math.degrees(KNOB_ON)
+
+
+@dataclass
+class WorldState:
+    """The symbolic kitchen.
+
+    Attributes:
+        hand: where the hand is, as a target name (``init``, ``apple``, ``plate_above``, …).
+        gripper_open: the fingers are open.
+        holding: the object or part (``microwave_handle``) between the fingers, if any.
+        where: each movable object's place: ``("table",)``, ``("on", support)``,
+            ``("inside", container)`` or ``("hand",)``.
+        doors: appliance → open?
+        latched: appliances whose push-to-open latch holds the door shut.
+        powered: appliances switched on.
+    """
+
+    hand: str = "init"
+    gripper_open: bool = True
+    holding: str | None = None
+    where: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    doors: dict[str, bool] = field(default_factory=dict)
+    latched: set[str] = field(default_factory=set)
+    powered: set[str] = field(default_factory=set)
+
+    @staticmethod
+    def from_scene(scene: Scene, open_doors: Iterable[str] = ()) -> WorldState:
+        """Everything on the table, doors closed (except ``open_doors``), nothing on."""
+        open_doors = set(open_doors)
+        s = WorldState()
+        for o in scene.objects:
+            kind = _kind(o.cls)
+            if kind in (Kind.GRASPABLE, Kind.CONTAINER):
+                s.where[o.name] = ("table",)
+            elif kind == Kind.APPLIANCE:
+                s.doors[o.name] = o.name in open_doors
+                if APPLIANCES[o.cls].push_latch and o.name not in open_doors:
+                    s.latched.add(o.name)
+        return s
+
+    def copy(self) -> WorldState:
+        return replace(
+            self, where=dict(self.where), doors=dict(self.doors), latched=set(self.latched), powered=set(self.powered)
+        )
+
+    def holds(self, p: Predicate) -> bool:
+        if p.name == "on":
+            return self.where.get(p.args[0]) == ("on", p.args[1])
+        if p.name == "inside":
+            return self.where.get(p.args[0]) == ("inside", p.args[1])
+        if p.name == "door_open":
+            return self.doors.get(p.args[0], False)
+        if p.name == "door_closed":
+            return not self.doors.get(p.args[0], False)
+        return p.args[0] in self.powered
+
+    def describe(self) -> str:
+        held = self.holding or "nothing"
+        doors = ", ".join(f"{a} {'open' if o else 'closed'}" for a, o in sorted(self.doors.items())) or "no doors"
+        return f"hand at {self.hand} holding {held}; {doors}; powered: {', '.join(sorted(self.powered)) or 'nothing'}"
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What ``check`` found.
+
+    Attributes:
+        feasible: every precondition held and (when known) the goal holds at the end.
+        reason: why not, in words; empty when feasible.
+        failed_at: (sub-task index, call index), 0-based, of the first call whose
+            precondition failed; None if none did.
+        unmet: goal predicates that do not hold at the end.
+        goal_checked: a goal was known and checked.
+        state: the symbolic state at the end (or where it stopped).
+    """
+
+    feasible: bool
+    reason: str
+    failed_at: tuple[int, int] | None
+    unmet: Goal
+    goal_checked: bool
+    state: WorldState
+
+
+class _InfeasibleError(Exception):
+    pass
+
+
+def _kind(cls: str) -> Kind | None:
+    try:
+        return kind_of(class_of_label(cls))
+    except KeyError:
+        return None
+
+
+def _appliance_of(part: str) -> str:
+    return part.rsplit("_", 1)[0]
+
+
+def check(
+    plan: Plan,
+    scene: Scene,
+    goal: Goal | None = None,
+    *,
+    open_doors: Iterable[str] = (),
+    learned: Iterable[LearnedSkill] = (),
+) -> Verdict:
+    """Run ``plan`` through the symbolic kitchen; ``goal`` defaults to the plan's own."""
+    goal = plan.goal if goal is None else goal
+    skills = {s.name: s for s in learned}
+    state = WorldState.from_scene(scene, open_doors)
+    cls_of = {o.name: o.cls for o in scene.objects}
+    for i, st in enumerate(plan.subtasks):
+        for j, call in enumerate(st.calls):
+            try:
+                _apply(state, call, cls_of, skills)
+            except _InfeasibleError as e:
+                where = f"sub-task {i + 1} ({st.description!r}), step {j + 1} `{call}`"
+                unmet = tuple(p for p in goal if not state.holds(p))
+                return Verdict(False, f"{where}: {e}", (i, j), unmet, bool(goal), state)
+    unmet = tuple(p for p in goal if not state.holds(p))
+    if unmet:
+        why = f"the plan ends with {format_goal(unmet)} not reached ({state.describe()})"
+        return Verdict(False, why, None, unmet, True, state)
+    return Verdict(True, "", None, (), bool(goal), state)
+
+
+def _apply(s: WorldState, call: MotionCall, cls_of: Mapping[str, str], skills: Mapping[str, LearnedSkill]) -> None:
+    fn, args = call.name, call.args
+    if fn == "move_to_position":
+        _move(s, str(args[0]), cls_of)
+    elif fn == "gripper_control":
+        _gripper(s, args[0], cls_of)
+    elif fn == "base_cycle_move":
+        _swing(s, float(args[0]), float(args[1]) if len(args) > 1 else 90.0)
+    elif fn == "close_move":
+        _close(s, str(args[0]), cls_of)
+    elif fn == "rotate_waist":
+        _turn(s, float(args[0]))
+    elif fn == "dmp_publish":
+        _publish(s, str(args[0]), skills)
+    elif fn == "look_at":
+        pass  # moves only the head
+    else:
+        raise _InfeasibleError(f"no model of {fn!r}")
+
+
+def _contents_blocked(s: WorldState, obj: str) -> None:
+    place = s.where.get(obj, ("table",))
+    if place[0] == "inside" and place[1] in s.doors and not s.doors[place[1]]:
+        raise _InfeasibleError(f"{obj} is inside the closed {place[1]}: open it first")
+
+
+def _move(s: WorldState, target: str, cls_of: Mapping[str, str]) -> None:
+    if s.holding and _kind(cls_of.get(s.holding, s.holding)) in (Kind.HANDLE, Kind.KNOB):
+        raise _InfeasibleError(f"the hand still grips {s.holding}: open the gripper before moving away")
+    if target == "init":
+        s.hand = "init"
+        return
+    t = TargetName.parse(target)
+    if t.base not in cls_of:
+        raise _InfeasibleError(f"there is no {t.base!r} in the scene")
+    kind = _kind(cls_of[t.base])
+    if t.suffix == "_inside":
+        if kind == Kind.APPLIANCE and not s.doors.get(t.base, False):
+            raise _InfeasibleError(f"the {t.base}'s door is closed: open it before reaching inside")
+        if kind not in (Kind.APPLIANCE, Kind.CONTAINER):
+            raise _InfeasibleError(f"{t.base} has no inside: use {t.base}_above")
+    elif t.suffix == "_above":
+        if kind not in (Kind.GRASPABLE, Kind.CONTAINER):
+            raise _InfeasibleError(f"{t.base}_above is not a place to put things")
+    elif kind == Kind.GRASPABLE:
+        if s.holding:
+            raise _InfeasibleError(f"the hand holds {s.holding}: to put it on {t.base}, move to {t.base}_above")
+        _contents_blocked(s, t.base)
+        on_top = [o for o, p in s.where.items() if p == ("on", t.base)]
+        if on_top:
+            raise _InfeasibleError(f"{', '.join(on_top)} is on {t.base}: move it first")
+    elif kind in (Kind.HANDLE, Kind.KNOB, Kind.APPLIANCE) and s.holding:
+        raise _InfeasibleError(f"the hand holds {s.holding}: put it down before reaching for {t.base}")
+    s.hand = target
+
+
+def _width_of(obj: str, cls_of: Mapping[str, str]) -> float:
+    g = GRASPABLES.get(class_of_label(cls_of.get(obj, obj)))
+    return 2 * g.radius if g else 0.0
+
+
+def _gripper(s: WorldState, command: object, cls_of: Mapping[str, str]) -> None:
+    if isinstance(command, str) and command in GRIPPER_COMMANDS:
+        closing = command != "open"
+    else:  # a width: closes on what is between the fingers if narrower than it
+        width = float(command)  # type: ignore[arg-type]
+        held = s.holding or (s.hand if s.hand in cls_of else None)
+        closing = width < _width_of(held, cls_of) if held and _kind(cls_of[held]) == Kind.GRASPABLE else width < 0.06
+    if closing:
+        _grasp(s, cls_of)
+    else:
+        _release(s, cls_of)
+
+
+def _grasp(s: WorldState, cls_of: Mapping[str, str]) -> None:
+    if s.holding or not s.gripper_open:
+        s.gripper_open = False
+        return
+    s.gripper_open = False
+    t = TargetName.parse(s.hand)
+    if t.suffix or t.base not in cls_of:
+        return  # closes on nothing
+    kind = _kind(cls_of[t.base])
+    if kind == Kind.GRASPABLE:
+        s.holding = t.base
+        s.where[t.base] = ("hand",)
+    elif kind in (Kind.HANDLE, Kind.KNOB):
+        s.holding = t.base
+    elif kind == Kind.APPLIANCE:
+        s.holding = f"{t.base}_handle"  # an appliance's name alone reaches its handle
+
+
+def _release(s: WorldState, cls_of: Mapping[str, str]) -> None:
+    s.gripper_open = True
+    held, s.holding = s.holding, None
+    if held is None or _kind(cls_of.get(held, held)) != Kind.GRASPABLE:
+        return
+    t = TargetName.parse(s.hand)
+    kind = _kind(cls_of[t.base]) if t.base in cls_of else None
+    if t.suffix == "_inside":
+        s.where[held] = ("inside", t.base)
+    elif t.suffix == "_above" or kind == Kind.CONTAINER:
+        s.where[held] = ("on", t.base)
+    else:
+        s.holding, s.gripper_open = held, False
+        raise _InfeasibleError(f"opening the gripper at {s.hand} would drop {held}: move over its destination first")
+
+
+def _held_part(s: WorldState, part_kind: str, what: str) -> str:
+    if not s.holding or not s.holding.endswith(part_kind):
+        raise _InfeasibleError(f"{what} needs a grasped {part_kind[1:]}: move to one and close the gripper first")
+    return _appliance_of(s.holding)
+
+
+def _swing(s: WorldState, radius: float, angle: float) -> None:
+    a = _held_part(s, "_handle", "base_cycle_move")
+    g = APPLIANCES[a]
+    if g.hinge != "left":
+        raise _InfeasibleError(
+            f"base_cycle_move circles about a vertical axis, but the {a}'s door hinges at the {g.hinge}: "
+            "the basic library cannot open it (teach it by demonstration)"
+        )
+    if a in s.latched:
+        raise _InfeasibleError(
+            f"the {a}'s door is held by a push-to-open latch: pulling the handle does not open it "
+            "(teach it by demonstration)"
+        )
+    if abs(radius - g.handle_offset) > RADIUS_TOLERANCE * g.handle_offset:
+        raise _InfeasibleError(
+            f"radius {radius:g} m is not the {a}'s hinge-to-handle distance (~{g.handle_offset:g} m)"
+        )
+    if angle < 0:
+        raise _InfeasibleError(f"the {a}'s hinge is on the left: the angle must be positive to open it")
+    if angle < OPEN_SWING_DEG:
+        raise _InfeasibleError(f"a {angle:g}° swing leaves the {a}'s door short of open (≥ {OPEN_SWING_DEG:.0f}°)")
+    s.doors[a] = True
+
+
+def _close(s: WorldState, appliance: str, cls_of: Mapping[str, str]) -> None:
+    if _kind(cls_of.get(appliance, appliance)) != Kind.APPLIANCE:
+        raise _InfeasibleError(f"{appliance} has no door")
+    g = APPLIANCES[cls_of[appliance]]
+    if g.hinge != "left":
+        raise _InfeasibleError(f"close_move pushes vertical doors shut; the {appliance}'s door hinges at the {g.hinge}")
+    if s.holding:
+        raise _InfeasibleError(f"the hand holds {s.holding}: free it before pushing the door shut")
+    s.doors[appliance] = False
+    if g.push_latch:
+        s.latched.add(appliance)
+    s.hand = appliance
+
+
+def _turn(s: WorldState, degrees: float) -> None:
+    a = _held_part(s, "_knob", "rotate_waist")
+    if degrees < 0:
+        raise _InfeasibleError(f"turning the {a}'s knob by {degrees:g}° turns it the wrong way (positive = on)")
+    if degrees >= KNOB_ON_DEG:
+        s.powered.add(a)
+    else:
+        raise _InfeasibleError(f"a {degrees:g}° turn leaves the {a}'s knob short of on (≥ {KNOB_ON_DEG:.0f}°)")
+
+
+def _publish(s: WorldState, name: str, skills: Mapping[str, LearnedSkill]) -> None:
+    skill = skills.get(name)
+    if skill is None:
+        raise _InfeasibleError(f"no learned skill {name!r}")
+    if s.holding and not s.holding.endswith(("_handle", "_knob")):
+        raise _InfeasibleError(f"the hand holds {s.holding}: put it down before playing {name}")
+    for p in skill.effects:
+        if p.name in ("door_open", "door_closed"):
+            s.doors[p.args[0]] = p.name == "door_open"
+            if p.name == "door_open":
+                s.latched.discard(p.args[0])
+            elif APPLIANCES.get(p.args[0]) and APPLIANCES[p.args[0]].push_latch:
+                s.latched.add(p.args[0])
+        elif p.name == "powered":
+            s.powered.add(p.args[0])
+        else:
+            s.where[p.args[0]] = (p.name, p.args[1])
+    s.hand = skill.target
+    s.holding = skill.target if skill.grasps else None
+    s.gripper_open = not skill.grasps
