@@ -315,6 +315,16 @@ def doctor() -> None:
         raise typer.Exit(1)
 
 
+def _register_planner() -> None:
+    from llmhrc import cli_planner
+
+    app.command("plan")(cli_planner.plan)
+    app.command("plan-eval")(cli_planner.plan_eval)
+
+
+_register_planner()
+
+
 def _progress() -> Progress:
     return Progress(
         TextColumn("{task.description}"),

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from llmhrc.core.paths import data_home
 
-PINNED = {"mujoco": "4.0.1", "mink": "1.3.0"}
+PINNED = {"mujoco": "4.0.1", "mink": "1.3.0", "openai": "3.51.0", "llama-cpp-bin": "11434.0.0"}
 
 _RENDER_PROBE = """
 import mujoco
@@ -109,6 +109,22 @@ def check_detector() -> Check:
     return Check("detector", "ok", f"{det.weights} ({len(det.classes)} classes)")  # type: ignore[attr-defined]
 
 
+def check_llm() -> Check:
+    """The planner's provider: a configured server, or the embedded llama-server and its model file."""
+    from llmhrc.planner.backends.base import LLMUnavailableError
+    from llmhrc.planner.backends.embedded import EmbeddedConfig, server_binary
+    from llmhrc.planner.backends.openai_compat import ENV_BASE_URL, ENV_MODEL
+
+    if os.environ.get(ENV_BASE_URL):
+        model = os.environ.get(ENV_MODEL, "default")
+        return Check("planner LLM", "ok", f"{os.environ[ENV_BASE_URL]} (model {model}; not contacted)")
+    try:
+        binary, model = server_binary(), EmbeddedConfig().model_path()
+    except LLMUnavailableError as e:
+        return Check("planner LLM", "fail", str(e))
+    return Check("planner LLM", "ok", f"embedded: {binary.name} + {model.name}")
+
+
 def check_env_files() -> list[Check]:
     out = []
     for var in ("LLMHRC_YOLO_WEIGHTS", "LLMHRC_DMP_LIBRARY"):
@@ -133,5 +149,6 @@ def run_checks() -> list[Check]:
         check_data_home(),
         check_video(),
         check_detector(),
+        check_llm(),
         *check_env_files(),
     ]

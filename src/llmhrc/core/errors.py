@@ -8,13 +8,11 @@ class LlmhrcError(Exception):
 class UnknownObjectError(LlmhrcError, KeyError):
     """A command or motion call named an object the scene does not contain."""
 
-    def __init__(self, name: str, known: list[str]) -> None:
+    def __init__(self, name: str, known: list[str], hint: str | None = None) -> None:
         self.name = name
         self.known = sorted(known)
-        super().__init__(
-            f"unknown object {name!r}: the scene has {', '.join(self.known) or 'no objects'}; "
-            "use one of these names (suffixes _above and _inside are allowed) or 'init'"
-        )
+        hint = hint or "use one of these names (suffixes _above and _inside are allowed) or 'init'"
+        super().__init__(f"unknown object {name!r}: the scene has {', '.join(self.known) or 'no objects'}; {hint}")
 
     def __str__(self) -> str:  # KeyError would quote the message
         return self.args[0]

@@ -67,3 +67,27 @@ def resolve_references(command: str, scene: Scene) -> tuple[str, Clarification |
     for start, end, label in sorted(edits, reverse=True):
         out = out[:start] + label + out[end:]
     return out, None
+
+
+def with_choice(command: str, clarification: Clarification, choice: str) -> str:
+    """The command with the ambiguous noun replaced by the label the user chose ("the cup" → "cup2")."""
+    if choice not in clarification.choices:
+        raise ValueError(f"{choice!r} is not one of {', '.join(clarification.choices)}")
+    words = [clarification.cls, *(w for w, c in SYNONYMS.items() if c == clarification.cls)]
+    pattern = r"\b(?:the\s+)?(?:" + "|".join(map(re.escape, words)) + r")\b"
+    out, n = re.subn(pattern, choice, command, count=1, flags=re.IGNORECASE)
+    return out if n else f"{command} ({choice})"
+
+
+def missing_objects(command: str, scene: Scene, known_classes: list[str]) -> list[str]:
+    """Object classes (or their synonyms) the command names that the scene does not hold."""
+    counts = scene.counts()
+    words = re.findall(r"[a-z_]+", command.lower())
+    text = " ".join(words)
+    out = []
+    for cls in known_classes:
+        names = [cls.replace("_", " "), *(w for w, c in SYNONYMS.items() if c == cls)]
+        said = any(re.search(rf"\b{re.escape(n)}s?\b", text) for n in names)
+        if said and counts.get(cls, 0) == 0 and cls not in out:
+            out.append(cls)
+    return out

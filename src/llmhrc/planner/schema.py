@@ -14,7 +14,7 @@ from llmhrc.core import MotionCall, Plan, SubTask
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 from llmhrc.core.scene import SUFFIXES
 from llmhrc.planner.code import PlanParseError
-from llmhrc.skills import BASIC_LIBRARY, Param, SkillSpec
+from llmhrc.skills import BASIC_LIBRARY, DMP_PUBLISH, Param, SkillSpec
 
 
 def _param_schema(p: Param, names: list[str], skills: list[str]) -> dict[str, Any]:
@@ -109,3 +109,22 @@ def plan_from_json(data: Any, library: Mapping[str, SkillSpec] = BASIC_LIBRARY) 
             calls.append(MotionCall(spec.name, tuple(args)))
         subtasks.append(SubTask(str(st.get("description", "")), tuple(calls)))
     return Plan(tuple(subtasks))
+
+
+def plan_to_json(plan: Plan, library: Mapping[str, SkillSpec] | None = None) -> dict[str, Any]:
+    """The schema-shaped form of ``plan`` (what a model should answer), e.g. for the prompt's example.
+
+    Calls of functions ``library`` lacks keep their arguments as a list under ``args``.
+    """
+    library = library if library is not None else {**BASIC_LIBRARY, DMP_PUBLISH.name: DMP_PUBLISH}
+    out = []
+    for st in plan.subtasks:
+        calls = []
+        for c in st.calls:
+            spec = library.get(c.name)
+            if spec is None:
+                calls.append({"function": c.name, "args": list(c.args)})
+                continue
+            calls.append({"function": c.name, **{p.name: v for p, v in zip(spec.params, c.args)}})
+        out.append({"description": st.description, "calls": calls})
+    return {"subtasks": out}

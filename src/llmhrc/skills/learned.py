@@ -7,10 +7,12 @@ for feasibility like any other.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
-from llmhrc.core.goals import Goal
+from llmhrc.core.goals import Goal, parse_goal
 from llmhrc.skills.basic import BASIC_LIBRARY, Param, SkillSpec
 
 DMP_PUBLISH = SkillSpec(
@@ -51,3 +53,38 @@ def library_with(learned: Iterable[LearnedSkill] = ()) -> dict[str, SkillSpec]:
 
 def skill_table(learned: Iterable[LearnedSkill]) -> Mapping[str, LearnedSkill]:
     return {s.name: s for s in learned}
+
+
+def skill_from_dict(d: Mapping[str, object]) -> LearnedSkill:
+    """A declaration ``{"name", "description", "target", "effects": ["door_open(oven)"], "grasps"}``."""
+    try:
+        return LearnedSkill(
+            name=str(d["name"]),
+            description=str(d.get("description", "")),
+            target=str(d["target"]),
+            effects=parse_goal(list(d.get("effects", ()))),  # type: ignore[call-overload]
+            grasps=bool(d.get("grasps", False)),
+        )
+    except KeyError as e:
+        raise ValueError(f"a learned skill needs {e.args[0]!r}: {dict(d)}") from None
+
+
+def skill_to_dict(s: LearnedSkill) -> dict[str, object]:
+    return {
+        "name": s.name,
+        "description": s.description,
+        "target": s.target,
+        "effects": [str(p) for p in s.effects],
+        "grasps": s.grasps,
+    }
+
+
+def load_skill_declarations(path: str | Path) -> list[LearnedSkill]:
+    """Learned skills declared in a JSON file (a list of ``skill_from_dict`` objects)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"cannot read skill declarations from {path}: {e}") from None
+    if not isinstance(data, list):
+        raise ValueError(f"{path}: expected a JSON list of skills")
+    return [skill_from_dict(d) for d in data]

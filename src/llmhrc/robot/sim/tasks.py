@@ -290,3 +290,25 @@ TASKS: dict[str, SimTask] = {
         SimTask("roast_apple", "roast the apple", ("apple",), _roast, _heat_goal("oven"), needs_hrc=True),
     )
 }
+
+
+@dataclass(frozen=True)
+class TaskInstance:
+    """One randomised trial's starting point: the world, what the robot knows of it, the goal."""
+
+    task: SimTask
+    seed: int
+    world: World
+    scene: Scene
+    goal: Goal
+    open_doors: tuple[str, ...]
+
+
+def instance(task_id: str, seed: int) -> TaskInstance:
+    """The scene of ``task_id`` drawn with ``seed``, its true object list and its goal."""
+    if task_id not in TASKS:
+        raise KeyError(f"unknown task {task_id!r}; tasks: {', '.join(TASKS)}")
+    task = TASKS[task_id]
+    world = World(task.scene_spec(seed))
+    scene = true_scene(world)
+    return TaskInstance(task, seed, world, scene, task.goal(scene), task.open_doors())

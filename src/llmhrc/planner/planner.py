@@ -1,0 +1,200 @@
+"""The planner: a command and a scene in, a validated, feasibility-checked plan (or a question) out.
+
+One command: resolve "the left cup" through Algorithm 1's labels, or ask which cup
+is meant; build the paper's prompt; ask the model for JSON that follows the plan's
+schema; parse it (JSON, or the paper's Pythonic code through the AST whitelist);
+validate it against the library and the scene; on any problem, one repair round that
+shows the model what was wrong; then check feasibility against the goal. An answer
+that is still invalid raises ``PlanRejectedError`` — the robot does not move.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from llmhrc.core import MotionCall, Plan, Scene, SubTask, UnknownObjectError
+from llmhrc.core.catalog import all_classes
+from llmhrc.core.goals import Goal
+from llmhrc.planner.ambiguity import Clarification, missing_objects, resolve_references
+from llmhrc.planner.backends.base import LLMBackend, Message
+from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
+from llmhrc.planner.feasibility import Verdict, check
+from llmhrc.planner.naming import match_skill
+from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
+from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
+from llmhrc.planner.validate import PlanRejectedError, validate
+from llmhrc.skills import LearnedSkill, library_with
+
+MAX_ANSWER_CHARS = 4000  # of a rejected answer, shown back to the model
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A plan that validated.
+
+    Attributes:
+        command: the command as planned (references resolved to labels).
+        plan: the typed plan, carrying its goal when one was known.
+        verdict: the feasibility check.
+        attempts: 1, or 2 when the repair round was needed.
+        latency_s: wall time of planning, model calls included.
+        answers: the model's raw answers, in order.
+        problems: what was wrong with the first answer when a repair was needed.
+        notes: adjustments made to the answer (e.g. a skill name snapped to the library's).
+    """
+
+    command: str
+    plan: Plan
+    verdict: Verdict
+    attempts: int
+    latency_s: float
+    answers: tuple[str, ...]
+    problems: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
+def format_instructions() -> str:
+    """How to answer: JSON of the plan's schema, shown on the paper's instructive example."""
+    example = Plan((SubTask(EXAMPLE_COMMAND, EXAMPLE_CALLS),))
+    return (
+        'Answer with JSON only: {"subtasks": [{"description": ..., "calls": [{"function": ..., <arguments>}]}]}. '
+        "A short-horizon task is one sub-task whose description is the task; a long-horizon task is several "
+        "sub-tasks in order, each with its own motion functions. The example above as JSON:\n"
+        + json.dumps(plan_to_json(example), separators=(",", ":"))
+    )
+
+
+@dataclass
+class Planner:
+    """Plans commands with ``backend``; ``learned`` are the DMP library's skills.
+
+    Attributes:
+        backend: the language model.
+        learned: taught skills the plan may play with ``dmp_publish``.
+        max_tokens: answer budget; a longer answer is cut (``finish_reason=length``) and rejected.
+        repair: allow one repair round.
+        max_subtasks, max_calls: the schema's bounds (sub-tasks per plan, calls per sub-task).
+    """
+
+    backend: LLMBackend
+    learned: list[LearnedSkill] = field(default_factory=list)
+    max_tokens: int = 1024
+    repair: bool = True
+    max_subtasks: int = 6
+    max_calls: int = 10
+
+    def messages(self, command: str, scene: Scene) -> list[Message]:
+        system = system_prompt(scene, [(s.name, s.description) for s in self.learned], library_with(self.learned))
+        return [
+            {"role": "system", "content": system + "\n\n" + format_instructions()},
+            {"role": "user", "content": command},
+        ]
+
+    def schema(self, scene: Scene) -> dict:
+        return plan_schema(
+            scene.names(), library_with(self.learned), [s.name for s in self.learned], self.max_subtasks, self.max_calls
+        )
+
+    def plan(
+        self, command: str, scene: Scene, goal: Goal = (), open_doors: Iterable[str] = ()
+    ) -> PlanResult | Clarification:
+        """Plan ``command`` in ``scene``; a ``Clarification`` when it names an ambiguous object.
+
+        Raises:
+            UnknownObjectError: the command names an object class the scene does not hold.
+            PlanRejectedError: the answer is invalid after the repair round.
+            LLMError: the model could not be asked.
+        """
+        if not command.strip():
+            raise PlanRejectedError(["the command is empty: say what the robot should do"])
+        missing = missing_objects(command, scene, [c for c in all_classes() if "_" not in c or c == "storage_box"])
+        if missing:
+            raise UnknownObjectError(
+                missing[0], scene.names(), f"perception sees no {missing[0]}: rescan, or rephrase with these objects"
+            )
+        resolved, question = resolve_references(command, scene)
+        if question is not None:
+            return question
+        t0 = time.perf_counter()
+        messages = self.messages(resolved, scene)
+        schema = self.schema(scene)
+        answers: list[str] = []
+        first_problems: list[str] = []
+        for attempt in (1, 2):
+            c = self.backend.complete(messages, schema, self.max_tokens)
+            answers.append(c.text)
+            plan, problems, notes = self.read_answer(c.text, c.finish_reason, resolved, scene)
+            if plan is not None and not problems:
+                plan = Plan(plan.subtasks, tuple(goal))
+                verdict = check(plan, scene, open_doors=open_doors, learned=self.learned)
+                return PlanResult(
+                    resolved,
+                    plan,
+                    verdict,
+                    attempt,
+                    time.perf_counter() - t0,
+                    tuple(answers),
+                    tuple(first_problems),
+                    tuple(notes),
+                )
+            if attempt == 1:
+                first_problems = problems
+            if attempt == 2 or not self.repair:
+                raise PlanRejectedError(problems, c.text)
+            messages = [
+                *messages,
+                {"role": "assistant", "content": c.text[:MAX_ANSWER_CHARS]},
+                {"role": "user", "content": repair_request(problems)},
+            ]
+        raise AssertionError("unreachable")
+
+    def read_answer(
+        self, text: str, finish_reason: str, command: str, scene: Scene
+    ) -> tuple[Plan | None, list[str], list[str]]:
+        """(plan, problems, notes) of one answer."""
+        if finish_reason == "length":
+            return None, [f"the answer was cut off at {self.max_tokens} tokens (finish_reason=length): be shorter"], []
+        library = library_with(self.learned)
+        try:
+            plan = plan_from_json(json.loads(text), library)
+        except json.JSONDecodeError as je:
+            try:  # a model without structured output may answer in the paper's code style
+                plan = parse_code(normalise_code(text), list(library), command=command)
+            except PlanParseError as ce:
+                return None, [f"the answer is neither JSON ({je.msg} at char {je.pos}) nor the paper's code ({ce})"], []
+        except PlanParseError as e:
+            return None, [str(e)], []
+        plan, notes = self._snap_skill_names(plan)
+        if not plan.long_horizon and plan.subtasks and not plan.subtasks[0].description:
+            plan = Plan((SubTask(command, plan.subtasks[0].calls),))
+        return plan, validate(plan, scene, self.learned), notes
+
+    def _snap_skill_names(self, plan: Plan) -> tuple[Plan, list[str]]:
+        """``dmp_publish(close_oven_handle)`` → ``dmp_publish(close_oven)`` when that is the library's name."""
+        names = [s.name for s in self.learned]
+        notes: list[str] = []
+        subtasks = []
+        for st in plan.subtasks:
+            calls = []
+            for c in st.calls:
+                if c.name == "dmp_publish" and c.args and isinstance(c.args[0], str) and c.args[0] not in names:
+                    m = match_skill(c.args[0], names)
+                    if m is not None:
+                        notes.append(f"skill {c.args[0]!r} is the library's {m!r}")
+                        c = MotionCall(c.name, (m, *c.args[1:]))
+                calls.append(c)
+            subtasks.append(SubTask(st.description, tuple(calls)))
+        return Plan(tuple(subtasks), plan.goal), notes
+
+
+def repair_request(problems: list[str]) -> str:
+    """The repair round's message: the answer's problems, and what to do."""
+    listed = "\n".join(f"- {p}" for p in problems)
+    return (
+        f"Your plan was rejected:\n{listed}\n"
+        "Answer again with the whole corrected plan, as JSON in the same format, using only the motion "
+        "functions and object names given."
+    )

@@ -1,0 +1,28 @@
+"""The embedded default: llama.cpp's server with the packaged small model, started and stopped by llmhrc."""
+
+import urllib.request
+
+import pytest
+
+from llmhrc.planner.backends import EmbeddedBackend, EmbeddedConfig
+from llmhrc.planner.planner import Planner, PlanResult
+from llmhrc.planner.validate import validate
+from llmhrc.robot.sim.tasks import instance
+
+
+def test_the_embedded_model_answers_a_schema_valid_plan_that_validates():
+    inst = instance("put_stack", 0)
+    backend = EmbeddedBackend(EmbeddedConfig(threads=2))
+    with backend:
+        # tight bounds so the small model's answer always closes within the token budget
+        planner = Planner(backend, max_tokens=700, max_subtasks=1, max_calls=7)
+        out = planner.plan("put the apple on the plate", inst.scene, inst.goal[:1])
+        url = backend.server.base_url
+        assert backend.server.running
+    assert isinstance(out, PlanResult), out
+    assert 1 <= len(out.plan.calls()) <= 7
+    assert validate(out.plan, inst.scene) == []
+    assert out.verdict is not None  # feasibility judged, whatever the small model chose
+    assert not backend.server.running
+    with pytest.raises(OSError):
+        urllib.request.urlopen(url.removesuffix("/v1") + "/health", timeout=2)

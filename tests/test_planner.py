@@ -1,0 +1,211 @@
+"""The planner against a recorded OpenAI-compatible server: the real client, real HTTP, canned answers."""
+
+import json
+import socket
+
+import pytest
+
+from llmhrc.core import MotionCall, Plan, SubTask, UnknownObjectError
+from llmhrc.evaluation.planning import default_skills
+from llmhrc.planner.ambiguity import Clarification
+from llmhrc.planner.backends import (
+    EmbeddedConfig,
+    LLMResponseError,
+    LLMTimeoutError,
+    LLMUnavailableError,
+    OpenAICompatibleBackend,
+    OpenAIConfig,
+    RecordedServer,
+    Reply,
+)
+from llmhrc.planner.planner import Planner
+from llmhrc.planner.schema import plan_to_json
+from llmhrc.planner.validate import PlanRejectedError
+from llmhrc.robot.sim.tasks import instance
+from llmhrc.skills.learned import load_skill_declarations
+
+
+@pytest.fixture(scope="module")
+def warm():
+    return instance("warm_up_apple", 0)
+
+
+def _answer(plan: Plan) -> str:
+    return json.dumps(plan_to_json(plan))
+
+
+def _paper(inst) -> Plan:
+    return Plan(tuple(inst.task.sequence(inst.scene)))
+
+
+def _planner(server: RecordedServer, **kw) -> Planner:
+    return Planner(server.backend(timeout_s=kw.pop("timeout_s", 10.0)), **kw)
+
+
+def test_a_good_answer_becomes_a_feasible_plan_and_the_request_carries_schema_and_temperature_0(warm):
+    with RecordedServer([Reply(_answer(_paper(warm)))]) as srv:
+        r = _planner(srv).plan("warm up the apple", warm.scene, warm.goal)
+    assert r.attempts == 1 and r.verdict.feasible, r.verdict.reason
+    assert r.plan.subtasks[0].description == "open the microwave"
+    assert r.plan.goal == warm.goal
+    req = srv.requests[0]
+    assert req["temperature"] == 0
+    schema = req["response_format"]["json_schema"]["schema"]
+    functions = {
+        c["properties"]["function"]["const"]
+        for c in schema["properties"]["subtasks"]["items"]["properties"]["calls"]["items"]["anyOf"]
+    }
+    assert functions == {
+        "move_to_position",
+        "base_cycle_move",
+        "close_move",
+        "gripper_control",
+        "rotate_waist",
+        "look_at",
+    }
+    system = req["messages"][0]["content"]
+    assert "microwave_handle" in system and "There are multiple objects share the same name" in system
+    assert req["messages"][1] == {"role": "user", "content": "warm up the apple"}
+
+
+def test_an_invalid_answer_gets_one_repair_round_that_shows_the_model_its_error(warm):
+    bad = Plan((SubTask("put", (MotionCall("move_to_position", ("banana",)), MotionCall("gripper_control", (0.5,)))),))
+    good = Plan((SubTask("open the microwave", _paper(warm).subtasks[0].calls),))
+    with RecordedServer([Reply(_answer(bad)), Reply(_answer(good))]) as srv:
+        r = _planner(srv).plan("open the microwave", warm.scene)
+    assert r.attempts == 2
+    assert any("unknown object 'banana'" in p for p in r.problems)
+    assert any("gripper width must be 0 to 0.13 m" in p for p in r.problems)
+    repair = srv.requests[1]["messages"]
+    assert repair[-2]["role"] == "assistant" and "banana" in repair[-2]["content"]
+    assert "Your plan was rejected" in repair[-1]["content"] and "banana" in repair[-1]["content"]
+
+
+def test_still_invalid_after_the_repair_round_is_a_clear_error(warm):
+    with RecordedServer([Reply('{"subtasks": [{"description": "x", "calls": []}]}')]) as srv:
+        with pytest.raises(PlanRejectedError, match="has no motion calls") as e:
+            _planner(srv).plan("open the microwave", warm.scene)
+    assert len(srv.requests) == 2
+    assert e.value.problems
+
+
+def test_a_truncated_answer_is_rejected_not_parsed(warm):
+    cut = _answer(_paper(warm))[:80]
+    with RecordedServer([Reply(cut, finish_reason="length")]) as srv:
+        with pytest.raises(PlanRejectedError, match=r"cut off .*finish_reason=length"):
+            _planner(srv).plan("warm up the apple", warm.scene)
+
+
+def test_malformed_json_is_rejected_with_where_it_broke(warm):
+    with RecordedServer([Reply('{"subtasks": [{"description": "open"')]) as srv:
+        with pytest.raises(PlanRejectedError, match="neither JSON"):
+            _planner(srv).plan("open the microwave", warm.scene)
+
+
+def test_an_answer_in_the_papers_code_style_is_parsed_by_the_ast_whitelist(warm):
+    code = "```python\nmove_to_position(microwave_knob)\ngripper_control(close)\nrotate_waist(90)\n```"
+    with RecordedServer([Reply(code)]) as srv:
+        r = _planner(srv).plan("power on the microwave", warm.scene, (warm.goal[2],))
+    assert [str(c) for c in r.plan.calls()][:3] == [
+        "move_to_position(microwave_knob)",
+        "gripper_control(close)",
+        "rotate_waist(90)",
+    ]
+    assert r.verdict.feasible, r.verdict.reason
+
+
+def test_code_that_tries_to_run_python_is_rejected(warm):
+    with RecordedServer([Reply("import os\nos.system('touch /tmp/pwned')")]) as srv:
+        with pytest.raises(PlanRejectedError, match="not allowed"):
+            _planner(srv).plan("open the microwave", warm.scene)
+
+
+def test_an_ambiguous_command_is_a_question_and_the_model_is_not_asked():
+    inst = instance("put_stack", 0)
+    with RecordedServer([Reply("{}")]) as srv:
+        out = _planner(srv).plan("pick up the cup", inst.scene)
+    assert isinstance(out, Clarification)
+    assert out.question == "There are multiple objects share the same name, which one do you prefer?"
+    assert out.choices[:2] == ("cup1", "cup2")
+    assert srv.requests == []
+
+
+def test_a_position_word_is_resolved_before_the_model_sees_the_command():
+    inst = instance("put_stack", 0)
+    n = len(inst.scene.of_class("cup"))
+    plan = Plan((SubTask("x", (MotionCall("move_to_position", (f"cup{n}",)),)),))
+    with RecordedServer([Reply(_answer(plan))]) as srv:
+        r = _planner(srv).plan("move to the right cup", inst.scene)
+    assert r.command == f"move to cup{n}"
+    assert srv.requests[0]["messages"][1]["content"] == f"move to cup{n}"
+
+
+def test_a_command_naming_an_object_the_scene_lacks_fails_before_asking(warm):
+    scene = instance("open_microwave", 1).scene
+    assert "plate" not in scene
+    with RecordedServer([Reply("{}")]) as srv, pytest.raises(UnknownObjectError, match="perception sees no plate"):
+        _planner(srv).plan("put the apple on the plate", scene)
+    assert srv.requests == []
+
+
+def test_a_learned_skill_is_offered_and_a_synonym_snaps_to_the_librarys_name():
+    inst = instance("roast_apple", 0)
+    skills = load_skill_declarations(default_skills())
+    plan = Plan((SubTask("close the oven", (MotionCall("dmp_publish", ("close_oven_handle",)),)),))
+    with RecordedServer([Reply(_answer(plan))]) as srv:
+        r = _planner(srv, learned=skills).plan("close the oven", inst.scene)
+    assert [str(c) for c in r.plan.calls()] == ["dmp_publish(close_oven)"]
+    assert r.notes and "close_oven" in r.notes[0]
+    schema = json.dumps(srv.requests[0]["response_format"])
+    assert '"open_oven_handle_ex"' in schema and "dmp_publish" in srv.requests[0]["messages"][0]["content"]
+
+
+def test_http_500_is_a_clear_error():
+    inst = instance("open_microwave", 0)
+    with RecordedServer([Reply("model crashed", status=500)]) as srv:
+        with pytest.raises(LLMResponseError, match="HTTP 500"):
+            _planner(srv).plan("open the microwave", inst.scene)
+
+
+def test_a_body_that_is_not_json_is_a_clear_error():
+    inst = instance("open_microwave", 0)
+    with RecordedServer([Reply(raw_body="<html>gateway</html>")]) as srv:
+        with pytest.raises(LLMResponseError, match=r"not a chat completion|without choices"):
+            _planner(srv).plan("open the microwave", inst.scene)
+
+
+def test_a_slow_server_times_out_with_a_clear_error():
+    inst = instance("open_microwave", 0)
+    with RecordedServer([Reply("{}", delay_s=3.0)]) as srv:
+        with pytest.raises(LLMTimeoutError, match=r"did not answer within 0\.5 s"):
+            _planner(srv, timeout_s=0.5).plan("open the microwave", inst.scene)
+
+
+def test_a_dead_server_is_a_clear_error():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    backend = OpenAICompatibleBackend(OpenAIConfig(f"http://127.0.0.1:{port}/v1", "m", timeout_s=2, max_retries=0))
+    inst = instance("open_microwave", 0)
+    with pytest.raises(LLMUnavailableError, match="cannot reach the LLM"):
+        Planner(backend).plan("open the microwave", inst.scene)
+
+
+def test_retries_ride_out_one_server_error():
+    inst = instance("open_microwave", 0)
+    good = _answer(Plan((SubTask("open", _paper(inst).subtasks[0].calls),)))
+    with RecordedServer([Reply("busy", status=503), Reply(good)]) as srv:
+        backend = OpenAICompatibleBackend(OpenAIConfig(srv.base_url, "m", timeout_s=5, max_retries=2))
+        r = Planner(backend).plan("open the microwave", inst.scene, inst.goal)
+    assert r.verdict.feasible and len(srv.requests) == 2
+
+
+def test_a_missing_gguf_file_says_which_path():
+    with pytest.raises(LLMUnavailableError, match="does not exist"):
+        EmbeddedConfig(gguf="/nonexistent/model.gguf").model_path()
+
+
+def test_no_provider_configured_says_how_to_give_one(monkeypatch):
+    monkeypatch.delenv("LLMHRC_LLM_BASE_URL", raising=False)
+    with pytest.raises(LLMUnavailableError, match="--base-url"):
+        OpenAIConfig.from_env()
