@@ -19,9 +19,7 @@ from pathlib import Path
 from llmhrc.core import LlmhrcError
 from llmhrc.planner.backends import EmbeddedBackend, EmbeddedConfig
 from llmhrc.planner.planner import Planner, PlanResult
-from llmhrc.robot.sim.tasks import TASKS, instance
-
-PAPER_TASKS = ["put_stack", "open_microwave", "open_oven", "open_cabinet", "clean_table", "warm_up_apple", "roast_apple"]
+from llmhrc.robot.sim.tasks import PAPER_TASKS, TASKS, instance
 
 
 class _Timed(EmbeddedBackend):

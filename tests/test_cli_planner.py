@@ -9,7 +9,7 @@ from llmhrc.core import Plan
 from llmhrc.evaluation.planning import CaseResult, default_commands, load_commands, summarise
 from llmhrc.planner.backends import RecordedServer, Reply
 from llmhrc.planner.schema import plan_to_json
-from llmhrc.robot.sim.tasks import instance
+from llmhrc.robot.sim.tasks import PAPER_TASKS, instance
 
 runner = CliRunner()
 
@@ -92,7 +92,7 @@ def test_the_shipped_command_set_covers_the_papers_seven_tasks_in_several_phrasi
     per_task = {}
     for c in cases:
         per_task.setdefault(c.task if c.goal is not None else "ask", []).append(c.command)
-    paper = {"put_stack", "open_microwave", "open_oven", "open_cabinet", "clean_table", "warm_up_apple", "roast_apple"}
+    paper = set(PAPER_TASKS)
     assert paper <= set(per_task)
     assert all(len(set(per_task[t])) >= 3 for t in paper)
     assert len(per_task["ask"]) >= 2

@@ -291,6 +291,17 @@ TASKS: dict[str, SimTask] = {
     )
 }
 
+# the seven tasks of the paper's Tables I and II, in its order
+PAPER_TASKS = (
+    "put_stack",
+    "open_microwave",
+    "open_oven",
+    "open_cabinet",
+    "clean_table",
+    "warm_up_apple",
+    "roast_apple",
+)
+
 
 @dataclass(frozen=True)
 class TaskInstance:
