@@ -89,3 +89,23 @@ def test_the_schema_offers_dmp_publish_only_with_the_learned_names(scene):
     bad = json.loads(json.dumps(ok).replace('"close_oven"', '"close_oven_handle"'))
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, schema)
+
+
+def test_the_prompts_answer_format_example_follows_the_schema(scene):
+    from llmhrc.planner.planner import format_instructions
+
+    text = format_instructions()
+    example = json.loads(text[text.index('{"subtasks":[') :])
+    jsonschema.validate(example, plan_schema(["apple", "plate"]))
+    assert [c["function"] for c in example["subtasks"][0]["calls"]][:2] == ["move_to_position", "move_to_position"]
+
+
+def test_the_prompt_lists_every_learned_skill_with_its_description(scene):
+    from llmhrc.planner.backends.recorded import RecordedServer, Reply
+    from llmhrc.planner.planner import Planner
+
+    learned = [LearnedSkill("close_oven", "push the oven door up until it is closed", "oven_handle")]
+    with RecordedServer([Reply("{}")]) as srv:
+        system = Planner(srv.backend(), learned).messages("close the oven", scene)[0]["content"]
+    assert "- close_oven: push the oven door up until it is closed" in system
+    assert "'dmp_publish()' plays back a skill learned from a human demonstration" in system

@@ -209,3 +209,27 @@ def test_no_provider_configured_says_how_to_give_one(monkeypatch):
     monkeypatch.delenv("LLMHRC_LLM_BASE_URL", raising=False)
     with pytest.raises(LLMUnavailableError, match="--base-url"):
         OpenAIConfig.from_env()
+
+
+def test_provider_settings_come_from_flags_then_env_then_the_config_file(tmp_path, monkeypatch):
+    cfg = tmp_path / "config.toml"
+    cfg.write_text('[llm]\nbase_url = "http://file:1/v1"\nmodel = "from-file"\napi_key = "k-file"\ntimeout_s = 7\n')
+    monkeypatch.setenv("LLMHRC_CONFIG", str(cfg))
+    monkeypatch.delenv("LLMHRC_LLM_BASE_URL", raising=False)
+    monkeypatch.delenv("LLMHRC_LLM_MODEL", raising=False)
+    c = OpenAIConfig.from_env()
+    assert (c.base_url, c.model, c.api_key, c.timeout_s) == ("http://file:1/v1", "from-file", "k-file", 7.0)
+    monkeypatch.setenv("LLMHRC_LLM_MODEL", "from-env")
+    assert OpenAIConfig.from_env().model == "from-env"
+    assert OpenAIConfig.from_env(base_url="http://flag:2/v1", model="from-flag").model == "from-flag"
+
+
+def test_a_broken_config_file_is_a_clear_error(tmp_path, monkeypatch):
+    from llmhrc.core.config import ConfigError
+
+    cfg = tmp_path / "config.toml"
+    cfg.write_text("[llm\nbase_url = ")
+    monkeypatch.setenv("LLMHRC_CONFIG", str(cfg))
+    monkeypatch.delenv("LLMHRC_LLM_BASE_URL", raising=False)
+    with pytest.raises(ConfigError, match="fix or remove it"):
+        OpenAIConfig.from_env()

@@ -1,15 +1,33 @@
-"""The LLM planner (in progress): plans as typed objects, shown as the paper's Pythonic code."""
+"""The LLM planner: a command and a scene in, a validated, feasibility-checked typed plan (or a question) out."""
 
+from llmhrc.planner.ambiguity import Clarification, resolve_references, with_choice
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code, to_code
+from llmhrc.planner.feasibility import Verdict, WorldState, check
+from llmhrc.planner.naming import match_skill, name_skill
+from llmhrc.planner.planner import Planner, PlanResult
 from llmhrc.planner.prompt import system_prompt
-from llmhrc.planner.schema import plan_from_json, plan_schema
+from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
+from llmhrc.planner.validate import PlanRejectedError, validate
 
 __all__ = [
+    "Clarification",
     "PlanParseError",
+    "PlanRejectedError",
+    "PlanResult",
+    "Planner",
+    "Verdict",
+    "WorldState",
+    "check",
+    "match_skill",
+    "name_skill",
     "normalise_code",
     "parse_code",
     "plan_from_json",
     "plan_schema",
+    "plan_to_json",
+    "resolve_references",
     "system_prompt",
     "to_code",
+    "validate",
+    "with_choice",
 ]

@@ -14,6 +14,7 @@ from typing import Any
 
 import openai
 
+from llmhrc.core.config import config_path, setting
 from llmhrc.planner.backends.base import (
     Completion,
     LLMBackend,
@@ -51,14 +52,19 @@ class OpenAIConfig:
 
     @staticmethod
     def from_env(base_url: str | None = None, model: str | None = None, api_key: str | None = None) -> OpenAIConfig:
-        """Flags first, then ``LLMHRC_LLM_BASE_URL`` / ``LLMHRC_LLM_MODEL`` / ``LLMHRC_LLM_API_KEY``."""
-        url = base_url or os.environ.get(ENV_BASE_URL)
+        """Flags first, then ``LLMHRC_LLM_BASE_URL`` / ``_MODEL`` / ``_API_KEY``, then ``[llm]`` of the config file."""
+        url = setting("llm", "base_url", ENV_BASE_URL, base_url)
         if not url:
-            raise LLMUnavailableError(f"no LLM server given: pass --base-url or set {ENV_BASE_URL}")
+            raise LLMUnavailableError(
+                f"no LLM server given: pass --base-url, set {ENV_BASE_URL}, or base_url under [llm] in {config_path()}"
+            )
+        key = setting("llm", "api_key", ENV_API_KEY, api_key) or os.environ.get("OPENAI_API_KEY") or "not-needed"
+        timeout = setting("llm", "timeout_s")
         return OpenAIConfig(
-            base_url=url,
-            model=model or os.environ.get(ENV_MODEL) or "default",
-            api_key=api_key or os.environ.get(ENV_API_KEY) or os.environ.get("OPENAI_API_KEY") or "not-needed",
+            base_url=str(url),
+            model=str(setting("llm", "model", ENV_MODEL, model) or "default"),
+            api_key=str(key),
+            timeout_s=float(timeout) if timeout is not None else 120.0,
         )
 
 
