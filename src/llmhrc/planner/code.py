@@ -9,6 +9,7 @@ of such calls; and ``for sub_task in sub_tasks: execute(sub_task)``. Anything el
 from __future__ import annotations
 
 import ast
+import warnings
 import re
 from collections.abc import Iterable
 
@@ -87,7 +88,9 @@ def parse_code(text: str, functions: Iterable[str], *, command: str = "") -> Pla
     fns = set(functions)
     source = normalise_code(text)
     try:
-        tree = ast.parse(source)
+        with warnings.catch_warnings():  # odd literals in model output are not the user's problem
+            warnings.simplefilter("ignore", SyntaxWarning)
+            tree = ast.parse(source)
     except SyntaxError as e:
         raise PlanParseError(f"line {e.lineno}: not valid Python after normalising: {e.msg}") from None
     top: list[MotionCall] = []
