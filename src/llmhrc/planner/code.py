@@ -9,8 +9,8 @@ of such calls; and ``for sub_task in sub_tasks: execute(sub_task)``. Anything el
 from __future__ import annotations
 
 import ast
-import warnings
 import re
+import warnings
 from collections.abc import Iterable
 
 from llmhrc.core import LlmhrcError, MotionCall, Plan, SubTask
