@@ -40,6 +40,7 @@ def test_the_papers_plans_validate(scene):
         (_plan(("base_cycle_move", 0.3, 400)), "outside -120"),
         (_plan(("rotate_waist", "ninety")), "must be a number"),
         (_plan(("dmp_publish", "open_oven_handle")), "unknown motion function 'dmp_publish'"),
+        (_plan(("close_move", "apple")), "must be an appliance (microwave, cabinet, oven)"),
     ],
 )
 def test_each_kind_of_invalid_plan_is_rejected_with_a_precise_reason(scene, plan, needle):
@@ -74,6 +75,7 @@ def test_the_schema_accepts_the_papers_plan_and_rejects_unknown_names(scene):
         {"subtasks": [{"description": "x", "calls": [{"function": "move_to_position", "target": "banana"}]}]},
         {"subtasks": [{"description": "x", "calls": [{"function": "gripper_control", "command": "squeeze"}]}]},
         {"subtasks": [{"description": "x", "calls": [{"function": "rotate_waist", "degree": 999}]}]},
+        {"subtasks": [{"description": "x", "calls": [{"function": "close_move", "object": "apple"}]}]},
         {"subtasks": [{"description": "x", "calls": []}]},
         {"subtasks": []},
     ):

@@ -29,7 +29,10 @@ Skills = Annotated[
     "paper's taught skills"),
 ]  # fmt: skip
 GENERIC_SCENE_TASK = "put_stack"  # its scenes hold an apple, a plate, cups and every appliance
-MaxTokens = Annotated[int, typer.Option(help="answer budget in tokens; a longer answer is rejected as truncated")]
+MaxTokens = Annotated[
+    int | None,
+    typer.Option(help="answer budget in tokens (default: what the plan schema's bounds need); longer = truncated"),
+]
 
 
 def _backend(base_url: str | None, model: str | None, api_key: str | None, gguf: Path | None, threads: int):
@@ -70,7 +73,7 @@ def plan(
     gguf: Gguf = None,
     threads: Threads = 2,
     skills: Skills = None,
-    max_tokens: MaxTokens = 1024,
+    max_tokens: MaxTokens = None,
 ) -> None:
     """Plan COMMAND in a simulated scene: sub-tasks, the paper's Pythonic code, the feasibility verdict.
 
@@ -158,7 +161,7 @@ def plan_eval(
     gguf: Gguf = None,
     threads: Threads = 2,
     skills: Skills = None,
-    max_tokens: MaxTokens = 1024,
+    max_tokens: MaxTokens = None,
 ) -> None:
     """Plan every command of a set and score executability, feasibility and latency."""
     from llmhrc.cli import _progress

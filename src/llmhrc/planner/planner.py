@@ -74,17 +74,22 @@ class Planner:
     Attributes:
         backend: the language model.
         learned: taught skills the plan may play with ``dmp_publish``.
-        max_tokens: answer budget; a longer answer is cut (``finish_reason=length``) and rejected.
+        max_tokens: answer budget; None = sized to the schema's bounds, so a schema-following
+            answer always fits; a longer one is cut (``finish_reason=length``) and rejected.
         repair: allow one repair round.
         max_subtasks, max_calls: the schema's bounds (sub-tasks per plan, calls per sub-task).
     """
 
     backend: LLMBackend
     learned: list[LearnedSkill] = field(default_factory=list)
-    max_tokens: int = 1024
+    max_tokens: int | None = None
     repair: bool = True
     max_subtasks: int = 6
-    max_calls: int = 10
+    max_calls: int = 9
+
+    def token_budget(self) -> int:
+        """Tokens the longest answer the schema allows takes, pretty-printed (~28 per call)."""
+        return self.max_tokens or 16 + self.max_subtasks * (48 + self.max_calls * 28)
 
     def messages(self, command: str, scene: Scene) -> list[Message]:
         system = system_prompt(scene, [(s.name, s.description) for s in self.learned], library_with(self.learned))
@@ -124,7 +129,7 @@ class Planner:
         answers: list[str] = []
         first_problems: list[str] = []
         for attempt in (1, 2):
-            c = self.backend.complete(messages, schema, self.max_tokens)
+            c = self.backend.complete(messages, schema, self.token_budget())
             answers.append(c.text)
             plan, problems, notes = self.read_answer(c.text, c.finish_reason, resolved, scene)
             if plan is not None and not problems:
@@ -156,7 +161,11 @@ class Planner:
     ) -> tuple[Plan | None, list[str], list[str]]:
         """(plan, problems, notes) of one answer."""
         if finish_reason == "length":
-            return None, [f"the answer was cut off at {self.max_tokens} tokens (finish_reason=length): be shorter"], []
+            return (
+                None,
+                [f"the answer was cut off at {self.token_budget()} tokens (finish_reason=length): be shorter"],
+                [],
+            )
         library = library_with(self.learned)
         try:
             plan = plan_from_json(json.loads(text), library)

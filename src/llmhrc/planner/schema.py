@@ -15,6 +15,7 @@ from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 from llmhrc.core.scene import SUFFIXES
 from llmhrc.planner.code import PlanParseError
 from llmhrc.skills import BASIC_LIBRARY, DMP_PUBLISH, Param, SkillSpec
+from llmhrc.skills.basic import appliances_among
 
 
 def _param_schema(p: Param, names: list[str], skills: list[str]) -> dict[str, Any]:
@@ -22,6 +23,8 @@ def _param_schema(p: Param, names: list[str], skills: list[str]) -> dict[str, An
         return {"enum": list(skills)}
     if p.kind == "target":
         return {"enum": ["init", *names, *(n + s for n in names for s in SUFFIXES)]}
+    if p.kind == "appliance":
+        return {"enum": appliances_among(names)}
     if p.kind == "object":
         return {"enum": list(names)}
     if p.kind == "gripper":

@@ -6,11 +6,13 @@ from ``BASIC_LIBRARY``; ``bind`` checks a ``MotionCall`` against it.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass
 
 from llmhrc.core import InvalidArgumentError, MotionCall, UnknownObjectError
+from llmhrc.core.catalog import Kind, kind_of
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
+from llmhrc.core.scene import class_of_label
 
 
 @dataclass(frozen=True)
@@ -18,7 +20,8 @@ class Param:
     """One argument.
 
     ``kind``: ``target`` (an object name, optionally with ``_above``/``_inside``, or
-    ``init``), ``object`` (an object name), ``gripper`` (a command or a width in metres),
+    ``init``), ``object`` (an object name), ``appliance`` (the name of an appliance),
+    ``gripper`` (a command or a width in metres),
     ``number`` or ``skill`` (a learned skill's name).
     """
 
@@ -62,7 +65,7 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
         ),
         SkillSpec(
             "close_move",
-            (Param("object", "object", "the appliance whose door to close"),),
+            (Param("object", "appliance", "the appliance whose door to close"),),
             "is used to close doors with vertical door axes. The scope of motion is decided by the size of the object.",
         ),
         SkillSpec(
@@ -91,6 +94,18 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
         ),
     )
 }
+
+
+def appliances_among(names: Iterable[str]) -> list[str]:
+    """The names that are appliances (what ``appliance`` arguments may take)."""
+    out = []
+    for n in names:
+        try:
+            if kind_of(class_of_label(n)) == Kind.APPLIANCE:
+                out.append(n)
+        except KeyError:
+            continue
+    return out
 
 
 def bind(
@@ -136,6 +151,10 @@ def bind(
                     ) from None
             if not isinstance(v, str) and not 0.0 <= float(v) <= GRIPPER_MAX_WIDTH:
                 raise InvalidArgumentError(f"{call}: gripper width must be 0 to {GRIPPER_MAX_WIDTH:g} m")
+        elif p.kind == "appliance":
+            if known_objects is not None and v not in appliances_among(known_objects):
+                choices = ", ".join(appliances_among(known_objects)) or "none in this scene"
+                raise InvalidArgumentError(f"{call}: {p.name} must be an appliance ({choices})")
         elif p.kind == "skill":
             if not isinstance(v, str) or v not in skills:
                 known = ", ".join(sorted(skills)) or "none yet"

@@ -71,7 +71,7 @@ class EmbeddedConfig:
 
     gguf: Path | None = None
     threads: int = 2
-    context: int = 4096
+    context: int = 6144  # prompt + the longest answer + a repair round
     startup_timeout_s: float = 60.0
     request_timeout_s: float = 180.0
 
