@@ -39,7 +39,7 @@ def test_render_writes_rgb_and_depth_side_by_side(tmp_path):
 
 def test_the_help_lists_the_commands_a_newcomer_needs():
     res = runner.invoke(app, ["--help"])
-    for cmd in ("demo", "doctor", "sim"):
+    for cmd in ("demo", "doctor", "sim", "plan", "plan-eval"):
         assert cmd in res.output
 
 

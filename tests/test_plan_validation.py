@@ -111,3 +111,26 @@ def test_the_prompt_lists_every_learned_skill_with_its_description(scene):
         system = Planner(srv.backend(), learned).messages("close the oven", scene)[0]["content"]
     assert "- close_oven: push the oven door up until it is closed" in system
     assert "'dmp_publish()' plays back a skill learned from a human demonstration" in system
+
+
+@pytest.mark.parametrize(
+    ("target", "ok"),
+    [
+        ("apple_above", True),
+        ("storage_box_inside", True),
+        ("microwave_inside", True),
+        ("microwave_knob_inside", False),
+        ("microwave_above", False),
+        ("apple_inside", False),
+    ],
+)
+def test_suffixes_are_allowed_only_where_they_make_sense(scene, target, ok):
+    problems = validate(_plan(("move_to_position", target)), scene)
+    assert (problems == []) is ok, problems
+    schema = plan_schema(scene.names())
+    answer = {"subtasks": [{"description": "x", "calls": [{"function": "move_to_position", "target": target}]}]}
+    if ok:
+        jsonschema.validate(answer, schema)
+    else:
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(answer, schema)

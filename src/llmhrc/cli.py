@@ -16,7 +16,8 @@ from rich.table import Table
 app = typer.Typer(
     help=(
         "llmhrc: LLM-driven robot manipulation with a human in the loop, on a simulated Toyota HSR.\n\n"
-        "Start with `llmhrc doctor`, then `llmhrc demo`. `llmhrc sim --help` lists the simulator tools."
+        'Start with `llmhrc doctor`, then `llmhrc demo`. `llmhrc plan "warm up the apple"` shows what the '
+        "planner makes of a command. `llmhrc sim --help` lists the simulator tools."
     ),
     no_args_is_help=True,
     add_completion=False,

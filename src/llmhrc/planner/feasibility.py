@@ -189,22 +189,17 @@ def _move(s: WorldState, target: str, cls_of: Mapping[str, str]) -> None:
     if t.base not in cls_of:
         raise _InfeasibleError(f"there is no {t.base!r} in the scene")
     kind = _kind(cls_of[t.base])
-    if t.suffix == "_inside":
-        if kind == Kind.APPLIANCE and not s.doors.get(t.base, False):
-            raise _InfeasibleError(f"the {t.base}'s door is closed: open it before reaching inside")
-        if kind not in (Kind.APPLIANCE, Kind.CONTAINER):
-            raise _InfeasibleError(f"{t.base} has no inside: use {t.base}_above")
-    elif t.suffix == "_above":
-        if kind not in (Kind.GRASPABLE, Kind.CONTAINER):
-            raise _InfeasibleError(f"{t.base}_above is not a place to put things")
-    elif kind == Kind.GRASPABLE:
+    # which suffix fits which object is the validator's (skills.valid_targets); here: the state
+    if t.suffix == "_inside" and kind == Kind.APPLIANCE and not s.doors.get(t.base, False):
+        raise _InfeasibleError(f"the {t.base}'s door is closed: open it before reaching inside")
+    if not t.suffix and kind == Kind.GRASPABLE:
         if s.holding:
             raise _InfeasibleError(f"the hand holds {s.holding}: to put it on {t.base}, move to {t.base}_above")
         _contents_blocked(s, t.base)
         on_top = [o for o, p in s.where.items() if p == ("on", t.base)]
         if on_top:
             raise _InfeasibleError(f"{', '.join(on_top)} is on {t.base}: move it first")
-    elif kind in (Kind.HANDLE, Kind.KNOB, Kind.APPLIANCE) and s.holding:
+    elif not t.suffix and kind in (Kind.HANDLE, Kind.KNOB, Kind.APPLIANCE) and s.holding:
         raise _InfeasibleError(f"the hand holds {s.holding}: put it down before reaching for {t.base}")
     s.hand = target
 

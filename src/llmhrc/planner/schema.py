@@ -12,17 +12,16 @@ from typing import Any
 
 from llmhrc.core import MotionCall, Plan, SubTask
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
-from llmhrc.core.scene import SUFFIXES
 from llmhrc.planner.code import PlanParseError
 from llmhrc.skills import BASIC_LIBRARY, DMP_PUBLISH, Param, SkillSpec
-from llmhrc.skills.basic import appliances_among
+from llmhrc.skills.basic import appliances_among, valid_targets
 
 
 def _param_schema(p: Param, names: list[str], skills: list[str]) -> dict[str, Any]:
     if p.kind == "skill":
         return {"enum": list(skills)}
     if p.kind == "target":
-        return {"enum": ["init", *names, *(n + s for n in names for s in SUFFIXES)]}
+        return {"enum": valid_targets(names)}
     if p.kind == "appliance":
         return {"enum": appliances_among(names)}
     if p.kind == "object":

@@ -96,15 +96,31 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
 }
 
 
+def _kind(name: str) -> Kind | None:
+    try:
+        return kind_of(class_of_label(name))
+    except KeyError:
+        return None
+
+
+# which kinds of object each target suffix applies to
+SUFFIX_KINDS = {
+    "_above": (Kind.GRASPABLE, Kind.CONTAINER),  # put something on it
+    "_inside": (Kind.CONTAINER, Kind.APPLIANCE),  # put something in it
+}
+
+
 def appliances_among(names: Iterable[str]) -> list[str]:
     """The names that are appliances (what ``appliance`` arguments may take)."""
-    out = []
-    for n in names:
-        try:
-            if kind_of(class_of_label(n)) == Kind.APPLIANCE:
-                out.append(n)
-        except KeyError:
-            continue
+    return [n for n in names if _kind(n) == Kind.APPLIANCE]
+
+
+def valid_targets(names: Iterable[str]) -> list[str]:
+    """Every ``target`` a scene allows: ``init``, each name, and the suffixes that make sense for it."""
+    names = list(names)
+    out = ["init", *names]
+    for suffix, kinds in SUFFIX_KINDS.items():
+        out += [n + suffix for n in names if _kind(n) in kinds]
     return out
 
 
@@ -169,5 +185,8 @@ def bind(
                         base = v[: -len(s)]
                 if not (p.kind == "target" and v == "init") and base not in known_objects:
                     raise UnknownObjectError(base, known_objects)
+                if p.kind == "target" and base != v and _kind(base) not in SUFFIX_KINDS[v[len(base) :]]:
+                    what = "inside" if v.endswith("_inside") else "top to put things on"
+                    raise InvalidArgumentError(f"{call}: {base} has no {what}; move_to_position({base}) reaches it")
         out[p.name] = v
     return out
