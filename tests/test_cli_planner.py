@@ -105,3 +105,18 @@ def test_summarise_computes_the_fractions_and_the_p90():
     s = summarise(rows)
     assert s["executability"] == 0.75 and s["feasibility"] == 0.5
     assert s["latency_median_s"] == 2.5 and s["latency_p90_s"] == 10.0
+
+
+def test_the_shipped_sets_goals_are_reachable_by_the_papers_own_plans():
+    """With the paper's sequences as the model's answers, zero-shot commands are feasible and HRC ones are not."""
+    from llmhrc.evaluation.planning import evaluate
+    from llmhrc.planner.planner import Planner
+    from llmhrc.robot.sim.tasks import TASKS
+
+    cases = [c for c in load_commands(default_commands()) if c.goal == ()]
+    replies = [Reply(_paper_answer(c.task, c.seed)) for c in cases]
+    with RecordedServer(replies) as srv:
+        results = evaluate(Planner(srv.backend()), cases)
+    for case, r in zip(cases, results):
+        assert r.executable, r.reason
+        assert r.feasible is not TASKS[case.task].needs_hrc, (case.command, r.reason)
