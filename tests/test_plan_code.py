@@ -139,6 +139,10 @@ def test_a_short_plan_round_trips_too():
         ("fly_to(apple)", "unknown function 'fly_to'"),
         ("def sub():\n    import os", "may only call motion functions"),
         ("move_to_position(", "not valid Python"),
+        ("[move_to_position(x) for x in ['apple', 'plate']]", "not allowed"),
+        ("move_to_position([t for t in targets])", "names or literals"),
+        ("sub_tasks = [s for s in 'ab']", "must be a list of strings"),
+        ("move_to_position(lambda: 0)", "names or literals"),
     ],
 )
 def test_the_whitelist_refuses_anything_but_motion_calls(code, needle):
