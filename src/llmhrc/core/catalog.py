@@ -172,6 +172,21 @@ def kind_of(cls: str) -> Kind:
     raise KeyError(cls)
 
 
+def kind_of_label(label: str) -> Kind | None:
+    """The kind of a scene label (``cup2`` → graspable, ``oven_knob`` → knob); None if unknown."""
+    from llmhrc.core.scene import class_of_label
+
+    try:
+        return kind_of(class_of_label(label))
+    except KeyError:
+        return None
+
+
+def object_classes() -> list[str]:
+    """The classes a command may name as objects: graspables, containers, appliances."""
+    return [*GRASPABLES, *CONTAINERS, *APPLIANCES]
+
+
 def all_classes() -> list[str]:
     """Every class name a scene may contain."""
     out = [*GRASPABLES, *CONTAINERS, *APPLIANCES]

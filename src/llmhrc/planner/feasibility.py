@@ -17,12 +17,13 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 
 from llmhrc.core import MotionCall, Plan, Scene
-from llmhrc.core.catalog import APPLIANCES, DOOR_OPEN, GRASPABLES, KNOB_ON, Kind, kind_of
+from llmhrc.core.catalog import APPLIANCES, DOOR_OPEN, GRASPABLES, KNOB_ON, Kind, kind_of_label
 from llmhrc.core.goals import Goal, Predicate, format_goal
 from llmhrc.core.plan import GRIPPER_COMMANDS
 from llmhrc.core.scene import TargetName, class_of_label
 from llmhrc.skills import LearnedSkill
 
+EMPTY_CLOSED_WIDTH = 0.06  # with nothing between the fingers, a narrower width counts as closed
 RADIUS_TOLERANCE = 0.3  # base_cycle_move's radius may be off the hinge-to-handle distance by this fraction
 OPEN_SWING_DEG = math.degrees(DOOR_OPEN)
 KNOB_ON_DEG = math.degrees(KNOB_ON)
@@ -57,7 +58,7 @@ class WorldState:
         open_doors = set(open_doors)
         s = WorldState()
         for o in scene.objects:
-            kind = _kind(o.cls)
+            kind = kind_of_label(o.cls)
             if kind in (Kind.GRASPABLE, Kind.CONTAINER):
                 s.where[o.name] = ("table",)
             elif kind == Kind.APPLIANCE:
@@ -112,13 +113,6 @@ class Verdict:
 
 class _InfeasibleError(Exception):
     pass
-
-
-def _kind(cls: str) -> Kind | None:
-    try:
-        return kind_of(class_of_label(cls))
-    except KeyError:
-        return None
 
 
 def _appliance_of(part: str) -> str:
@@ -180,7 +174,7 @@ def _contents_blocked(s: WorldState, obj: str) -> None:
 
 
 def _move(s: WorldState, target: str, cls_of: Mapping[str, str]) -> None:
-    if s.holding and _kind(cls_of.get(s.holding, s.holding)) in (Kind.HANDLE, Kind.KNOB):
+    if s.holding and kind_of_label(cls_of.get(s.holding, s.holding)) in (Kind.HANDLE, Kind.KNOB):
         raise _InfeasibleError(f"the hand still grips {s.holding}: open the gripper before moving away")
     if target == "init":
         s.hand = "init"
@@ -188,7 +182,7 @@ def _move(s: WorldState, target: str, cls_of: Mapping[str, str]) -> None:
     t = TargetName.parse(target)
     if t.base not in cls_of:
         raise _InfeasibleError(f"there is no {t.base!r} in the scene")
-    kind = _kind(cls_of[t.base])
+    kind = kind_of_label(cls_of[t.base])
     # which suffix fits which object is the validator's (skills.valid_targets); here: the state
     if t.suffix == "_inside" and kind == Kind.APPLIANCE and not s.doors.get(t.base, False):
         raise _InfeasibleError(f"the {t.base}'s door is closed: open it before reaching inside")
@@ -215,7 +209,8 @@ def _gripper(s: WorldState, command: object, cls_of: Mapping[str, str]) -> None:
     else:  # a width: closes on what is between the fingers if narrower than it
         width = float(command)  # type: ignore[arg-type]
         held = s.holding or (s.hand if s.hand in cls_of else None)
-        closing = width < _width_of(held, cls_of) if held and _kind(cls_of[held]) == Kind.GRASPABLE else width < 0.06
+        graspable = held is not None and kind_of_label(cls_of[held]) == Kind.GRASPABLE
+        closing = width < _width_of(held, cls_of) if graspable else width < EMPTY_CLOSED_WIDTH
     if closing:
         _grasp(s, cls_of)
     else:
@@ -230,7 +225,7 @@ def _grasp(s: WorldState, cls_of: Mapping[str, str]) -> None:
     t = TargetName.parse(s.hand)
     if t.suffix or t.base not in cls_of:
         return  # closes on nothing
-    kind = _kind(cls_of[t.base])
+    kind = kind_of_label(cls_of[t.base])
     if kind == Kind.GRASPABLE:
         s.holding = t.base
         s.where[t.base] = ("hand",)
@@ -243,10 +238,10 @@ def _grasp(s: WorldState, cls_of: Mapping[str, str]) -> None:
 def _release(s: WorldState, cls_of: Mapping[str, str]) -> None:
     s.gripper_open = True
     held, s.holding = s.holding, None
-    if held is None or _kind(cls_of.get(held, held)) != Kind.GRASPABLE:
+    if held is None or kind_of_label(cls_of.get(held, held)) != Kind.GRASPABLE:
         return
     t = TargetName.parse(s.hand)
-    kind = _kind(cls_of[t.base]) if t.base in cls_of else None
+    kind = kind_of_label(cls_of[t.base]) if t.base in cls_of else None
     if t.suffix == "_inside":
         s.where[held] = ("inside", t.base)
     elif t.suffix == "_above" or kind == Kind.CONTAINER:
@@ -287,7 +282,7 @@ def _swing(s: WorldState, radius: float, angle: float) -> None:
 
 
 def _close(s: WorldState, appliance: str, cls_of: Mapping[str, str]) -> None:
-    if _kind(cls_of.get(appliance, appliance)) != Kind.APPLIANCE:
+    if kind_of_label(cls_of.get(appliance, appliance)) != Kind.APPLIANCE:
         raise _InfeasibleError(f"{appliance} has no door")
     g = APPLIANCES[cls_of[appliance]]
     if g.hinge != "left":

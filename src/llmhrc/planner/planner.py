@@ -16,7 +16,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from llmhrc.core import MotionCall, Plan, Scene, SubTask, UnknownObjectError
-from llmhrc.core.catalog import all_classes
+from llmhrc.core.catalog import object_classes
 from llmhrc.core.goals import Goal
 from llmhrc.planner.ambiguity import Clarification, missing_objects, resolve_references
 from llmhrc.planner.backends.base import LLMBackend, Message
@@ -115,7 +115,7 @@ class Planner:
         """
         if not command.strip():
             raise PlanRejectedError(["the command is empty: say what the robot should do"])
-        missing = missing_objects(command, scene, [c for c in all_classes() if "_" not in c or c == "storage_box"])
+        missing = missing_objects(command, scene, object_classes())
         if missing:
             raise UnknownObjectError(
                 missing[0], scene.names(), f"perception sees no {missing[0]}: rescan, or rephrase with these objects"

@@ -10,9 +10,8 @@ from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass
 
 from llmhrc.core import InvalidArgumentError, MotionCall, UnknownObjectError
-from llmhrc.core.catalog import Kind, kind_of
+from llmhrc.core.catalog import Kind, kind_of_label
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
-from llmhrc.core.scene import class_of_label
 
 
 @dataclass(frozen=True)
@@ -96,13 +95,6 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
 }
 
 
-def _kind(name: str) -> Kind | None:
-    try:
-        return kind_of(class_of_label(name))
-    except KeyError:
-        return None
-
-
 # which kinds of object each target suffix applies to
 SUFFIX_KINDS = {
     "_above": (Kind.GRASPABLE, Kind.CONTAINER),  # put something on it
@@ -112,7 +104,7 @@ SUFFIX_KINDS = {
 
 def appliances_among(names: Iterable[str]) -> list[str]:
     """The names that are appliances (what ``appliance`` arguments may take)."""
-    return [n for n in names if _kind(n) == Kind.APPLIANCE]
+    return [n for n in names if kind_of_label(n) == Kind.APPLIANCE]
 
 
 def valid_targets(names: Iterable[str]) -> list[str]:
@@ -120,7 +112,7 @@ def valid_targets(names: Iterable[str]) -> list[str]:
     names = list(names)
     out = ["init", *names]
     for suffix, kinds in SUFFIX_KINDS.items():
-        out += [n + suffix for n in names if _kind(n) in kinds]
+        out += [n + suffix for n in names if kind_of_label(n) in kinds]
     return out
 
 
@@ -185,7 +177,7 @@ def bind(
                         base = v[: -len(s)]
                 if not (p.kind == "target" and v == "init") and base not in known_objects:
                     raise UnknownObjectError(base, known_objects)
-                if p.kind == "target" and base != v and _kind(base) not in SUFFIX_KINDS[v[len(base) :]]:
+                if p.kind == "target" and base != v and kind_of_label(base) not in SUFFIX_KINDS[v[len(base) :]]:
                     what = "inside" if v.endswith("_inside") else "top to put things on"
                     raise InvalidArgumentError(f"{call}: {base} has no {what}; move_to_position({base}) reaches it")
         out[p.name] = v
