@@ -136,3 +136,18 @@ def test_goals_read_from_text_and_reject_unknown_predicates():
         parse_goal("hot(apple)")
     with pytest.raises(GoalSyntaxError, match="takes 2"):
         parse_goal(["on(apple)"])
+
+
+def test_a_gripper_width_grasps_what_is_wider_and_releases_when_opened_past_it():
+    inst = instance("put_stack", 0)
+    calls = (
+        _c("move_to_position", "apple"),
+        _c("gripper_control", 0.05),  # narrower than the apple (74 mm): holds it
+        _c("move_to_position", "plate_above"),
+        _c("gripper_control", 0.1),  # wider: lets go over the plate
+    )
+    v = check(Plan((SubTask("t", calls),)), inst.scene, inst.goal[:1])
+    assert v.feasible, v.reason
+    wide = (calls[0], _c("gripper_control", 0.1), calls[2], calls[3])
+    v = check(Plan((SubTask("t", wide),)), inst.scene, inst.goal[:1])
+    assert not v.feasible and "on(apple, plate)" in v.reason
