@@ -10,13 +10,14 @@ from llmhrc.evaluation.planning import CaseResult, default_commands, load_comman
 from llmhrc.planner.backends import RecordedServer, Reply
 from llmhrc.planner.schema import plan_to_json
 from llmhrc.robot.sim.tasks import PAPER_TASKS, instance
+from llmhrc.skills.templates import paper_plan
 
 runner = CliRunner()
 
 
 def _paper_answer(task_id: str, seed: int = 0) -> str:
     inst = instance(task_id, seed)
-    return json.dumps(plan_to_json(Plan(tuple(inst.task.sequence(inst.scene)))))
+    return json.dumps(plan_to_json(Plan(paper_plan(task_id, inst.scene).subtasks)))
 
 
 def test_plan_prints_json_with_subtasks_code_and_a_feasible_verdict():

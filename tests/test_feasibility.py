@@ -10,6 +10,7 @@ from llmhrc.planner.feasibility import check
 from llmhrc.robot.sim.tasks import TASKS, instance
 from llmhrc.skills import library_with
 from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.templates import paper_plan
 
 ZERO_SHOT = [t.id for t in TASKS.values() if not t.needs_hrc]
 PAPER_SKILLS = load_skill_declarations(default_skills())
@@ -17,7 +18,7 @@ PAPER_SKILLS = load_skill_declarations(default_skills())
 
 def _paper_plan(task_id: str, seed: int = 0):
     inst = instance(task_id, seed)
-    return inst, Plan(tuple(inst.task.sequence(inst.scene)), inst.goal)
+    return inst, Plan(paper_plan(task_id, inst.scene).subtasks, inst.goal)
 
 
 def _c(name, *args):

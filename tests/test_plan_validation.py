@@ -10,6 +10,7 @@ from llmhrc.planner.schema import plan_schema, plan_to_json
 from llmhrc.planner.validate import validate
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills import LearnedSkill, library_with
+from llmhrc.skills.templates import paper_plan
 
 
 @pytest.fixture(scope="module")
@@ -22,8 +23,7 @@ def _plan(*calls, description="t"):
 
 
 def test_the_papers_plans_validate(scene):
-    inst = instance("warm_up_apple", 0)
-    assert validate(Plan(tuple(inst.task.sequence(scene))), scene) == []
+    assert validate(paper_plan("warm_up_apple", scene), scene) == []
 
 
 @pytest.mark.parametrize(
@@ -67,9 +67,8 @@ def test_learned_skills_validate_only_by_their_own_names(scene):
 
 
 def test_the_schema_accepts_the_papers_plan_and_rejects_unknown_names(scene):
-    inst = instance("warm_up_apple", 0)
     schema = plan_schema(scene.names())
-    jsonschema.validate(plan_to_json(Plan(tuple(inst.task.sequence(scene)))), schema)
+    jsonschema.validate(plan_to_json(paper_plan("warm_up_apple", scene)), schema)
     for bad in (
         {"subtasks": [{"description": "x", "calls": [{"function": "fly", "target": "apple"}]}]},
         {"subtasks": [{"description": "x", "calls": [{"function": "move_to_position", "target": "banana"}]}]},

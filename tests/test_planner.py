@@ -23,6 +23,7 @@ from llmhrc.planner.schema import plan_to_json
 from llmhrc.planner.validate import PlanRejectedError
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.templates import paper_plan
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +36,7 @@ def _answer(plan: Plan) -> str:
 
 
 def _paper(inst) -> Plan:
-    return Plan(tuple(inst.task.sequence(inst.scene)))
+    return Plan(paper_plan(inst.task.id, inst.scene).subtasks)
 
 
 def _planner(server: RecordedServer, **kw) -> Planner:

@@ -2,7 +2,7 @@
 
 import pytest
 
-from llmhrc.planner.naming import action_of, match_skill, name_skill, skill_key
+from llmhrc.skills.naming import action_of, match_skill, name_skill, skill_key
 
 LIBRARY = ["open_oven_handle", "open_oven_handle_ex", "close_oven", "open_cabinet", "open_cabinet_ex"]
 

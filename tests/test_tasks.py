@@ -87,9 +87,11 @@ def test_success_predicates_read_the_true_state():
 
 
 def test_every_task_lists_its_papers_command_and_a_sequence():
+    from llmhrc.skills.templates import paper_plan
+
     for t in tasks.TASKS.values():
         assert t.command
-        assert all(st.calls for st in t.sequence(_scene_for(t)))
+        assert all(st.calls for st in paper_plan(t.id, _scene_for(t)).subtasks)
 
 
 def _scene_for(task):

@@ -321,6 +321,7 @@ def _register_planner() -> None:
 
     app.command("plan")(cli_planner.plan)
     app.command("plan-eval")(cli_planner.plan_eval)
+    app.add_typer(cli_planner.planner_app, name="planner")
 
 
 _register_planner()

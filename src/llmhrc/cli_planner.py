@@ -200,3 +200,80 @@ def plan_eval(
     t.add_row("all", str(doc["n"]), f"{doc['executability']:.0%}", f"{doc['feasibility']:.0%}", style="bold")
     out_console.print(t)
     console.print(f"latency median {doc['latency_median_s']:.1f} s, p90 {doc['latency_p90_s']:.1f} s")
+
+
+planner_app = typer.Typer(
+    help="Adapting the on-board planner: the command corpus and the no-LLM baseline.", no_args_is_help=True
+)
+
+
+def _corpus_dir() -> Path:
+    from llmhrc.core.paths import data_home
+
+    return data_home() / "corpus"
+
+
+def shipped_heldout() -> Path:
+    from importlib import resources
+
+    return Path(str(resources.files("llmhrc.planner") / "data" / "corpus_heldout.jsonl"))
+
+
+@planner_app.command("corpus")
+def planner_corpus(
+    out: Annotated[Path | None, typer.Option(help="folder for train.jsonl and heldout.jsonl")] = None,
+    train: Annotated[int, typer.Option(help="training examples")] = 1500,
+    heldout: Annotated[int, typer.Option(help="held-out examples (other phrasings, other scenes)")] = 200,
+    seed: Annotated[int, typer.Option(help="generator seed")] = 0,
+    ship: Annotated[bool, typer.Option(help="also write the held-out split into the package (no plans)")] = False,
+) -> None:
+    """Generate the command corpus: the paper's task families in many phrasings over random scenes."""
+    from llmhrc.cli import _progress
+    from llmhrc.evaluation.corpus import generate, write
+    from llmhrc.evaluation.planning import default_skills
+    from llmhrc.skills.learned import load_skill_declarations
+
+    folder = out or _corpus_dir()
+    learned = load_skill_declarations(default_skills())
+    with _progress() as bar:
+        counts = {}
+        for name, n, held in (("train", train, False), ("heldout", heldout, True)):
+            job = bar.add_task(name, total=n)
+
+            def tick(examples, job=job):
+                for e in examples:
+                    bar.advance(job)
+                    yield e
+
+            examples = list(tick(generate(n, held, seed, learned)))
+            counts[name] = write(folder / f"{name}.jsonl", iter(examples))
+            if held and ship:
+                write(shipped_heldout(), iter(examples), with_plan=False)
+    console.print(f"wrote {counts['train']} training and {counts['heldout']} held-out examples to {folder}")
+
+
+@planner_app.command("baseline")
+def planner_baseline(
+    train: Annotated[Path | None, typer.Option(help="training split (default: the corpus folder's)")] = None,
+    heldout: Annotated[Path | None, typer.Option(help="held-out split (default: the shipped one)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    out: Annotated[Path | None, typer.Option(help="also write the JSON result here")] = None,
+) -> None:
+    """Score the no-LLM baseline (nearest training command's skills + string rules) on the held-out split."""
+    from llmhrc.evaluation.baseline import RetrievalBaseline, score_baseline
+
+    train = train or _corpus_dir() / "train.jsonl"
+    if not train.is_file():
+        raise typer.BadParameter(f"{train} does not exist: run `llmhrc planner corpus` first")
+    doc = score_baseline(RetrievalBaseline.from_file(train), heldout or shipped_heldout())
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(doc, indent=1) + "\n")
+    if as_json:
+        out_console.print_json(json.dumps(doc))
+        return
+    t = Table("family", "n", "exact", "feasible", title="no-LLM baseline on the held-out split")
+    for fam, s in doc["per_family"].items():
+        t.add_row(fam, str(s["n"]), f"{s['exact']:.0%}", f"{s['feasibility']:.0%}")
+    t.add_row("all", str(doc["n"]), f"{doc['exact']:.0%}", f"{doc['feasibility']:.0%}", style="bold")
+    out_console.print(t)

@@ -153,6 +153,7 @@ DOOR_CLOSED = 0.06  # ~3.4 degrees
 KNOB_LIMIT = 1.9
 
 TABLE_HEIGHT = 0.72
+CLEAN_CLASSES = ("cup", "bottle")  # what "clean the table" puts into the storage box
 
 
 def kind_of(cls: str) -> Kind:

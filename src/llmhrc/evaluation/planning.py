@@ -13,7 +13,7 @@ import json
 import statistics
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -25,6 +25,7 @@ from llmhrc.planner.code import to_code
 from llmhrc.planner.planner import Planner
 from llmhrc.planner.validate import PlanRejectedError
 from llmhrc.robot.sim.tasks import TASKS, instance
+from llmhrc.skills.learned import load_skill_declarations
 
 ASK = "ask"
 
@@ -45,6 +46,7 @@ class CommandCase:
     seed: int
     task: str
     goal: Goal | None  # None: the right answer is a question
+    learned: bool = False  # plan with the paper's taught skills (``default_skills``)
 
     @staticmethod
     def from_dict(d: dict[str, Any], line: int = 0) -> CommandCase:
@@ -64,7 +66,7 @@ class CommandCase:
                 parsed = parse_goal(goal)  # type: ignore[arg-type]
         except GoalSyntaxError as e:
             raise ValueError(f"{where}{e}") from None
-        return CommandCase(d["command"], int(d.get("seed", 0)), task, parsed)
+        return CommandCase(d["command"], int(d.get("seed", 0)), task, parsed, bool(d.get("learned", False)))
 
 
 def load_commands(path: str | Path) -> list[CommandCase]:
@@ -103,6 +105,8 @@ def evaluate_case(planner: Planner, case: CommandCase) -> CaseResult:
     inst = instance(case.task, case.seed)
     goal = inst.goal if case.goal == () else case.goal
     shown = "ask" if goal is None else format_goal(goal)
+    if case.learned and not planner.learned:
+        planner = replace(planner, learned=load_skill_declarations(default_skills()))
     t0 = time.perf_counter()
     try:
         out = planner.plan(case.command, inst.scene, goal or (), inst.open_doors)

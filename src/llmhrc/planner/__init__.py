@@ -3,11 +3,11 @@
 from llmhrc.planner.ambiguity import Clarification, resolve_references, with_choice
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code, to_code
 from llmhrc.planner.feasibility import Verdict, WorldState, check
-from llmhrc.planner.naming import match_skill, name_skill
 from llmhrc.planner.planner import Planner, PlanResult
 from llmhrc.planner.prompt import system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
 from llmhrc.planner.validate import PlanRejectedError, validate
+from llmhrc.skills.naming import match_skill, name_skill
 
 __all__ = [
     "Clarification",

@@ -22,11 +22,11 @@ from llmhrc.planner.ambiguity import Clarification, missing_objects, resolve_ref
 from llmhrc.planner.backends.base import LLMBackend, Message
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
 from llmhrc.planner.feasibility import Verdict, check
-from llmhrc.planner.naming import match_skill
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
 from llmhrc.planner.validate import PlanRejectedError, validate
 from llmhrc.skills import LearnedSkill, library_with
+from llmhrc.skills.naming import match_skill
 
 MAX_ANSWER_CHARS = 4000  # of a rejected answer, shown back to the model
 

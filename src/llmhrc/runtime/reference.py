@@ -11,6 +11,7 @@ from llmhrc.robot.sim.robot import SimConfig, SimHSR
 from llmhrc.robot.sim.tasks import TASKS
 from llmhrc.robot.sim.truth import true_scene
 from llmhrc.runtime.sequence import CallRecord, run_subtasks
+from llmhrc.skills.templates import paper_plan
 
 
 @dataclass(frozen=True)
@@ -45,8 +46,8 @@ def run_reference_trial(
     with SimHSR(task.scene_spec(seed), config) as robot:
         if on_frame is not None:
             robot.on_frame.append(on_frame)
-        plan = task.sequence(true_scene(robot.world))
-        seq = run_subtasks(robot, plan, lambda: true_scene(robot.world), on_call=on_call)
+        plan = paper_plan(task_id, true_scene(robot.world))
+        seq = run_subtasks(robot, list(plan.subtasks), lambda: true_scene(robot.world), on_call=on_call)
         robot.settle(0.5)
         ok, why = task.success(robot.world)
         ff = seq.first_failure

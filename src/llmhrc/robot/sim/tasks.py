@@ -1,9 +1,9 @@
-"""The paper's tasks in simulation: scene requirements, the paper's own motion sequence, success.
+"""The paper's tasks in simulation: scene requirements, goals, success.
 
-``sequence`` builds the motion-function sequence of the paper's section IV for each
-task against the scene's names; ``goal`` says what must hold after it, as predicates
-(``core.goals``) that ``holds`` checks on the simulator's true state. Door angles are
-radians (0 = closed); a knob is on past ``KNOB_ON``.
+``goal`` says what must hold after a task, as predicates (``core.goals``) that
+``holds`` checks on the simulator's true state; the paper's motion sequences for the
+tasks are the skills' (``skills.templates.paper_plan``). Door angles are radians
+(0 = closed); a knob is on past ``KNOB_ON``.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from llmhrc.core import MotionCall, Scene, SubTask
-from llmhrc.core.catalog import APPLIANCES, CONTAINERS, DOOR_CLOSED, DOOR_OPEN, GRASPABLES, KNOB_ON
+from llmhrc.core import Scene
+from llmhrc.core.catalog import APPLIANCES, CLEAN_CLASSES, CONTAINERS, DOOR_CLOSED, DOOR_OPEN, GRASPABLES, KNOB_ON
 from llmhrc.core.geometry import rot_z
 from llmhrc.core.goals import Goal, Predicate
 from llmhrc.robot.sim import kitchen
@@ -88,7 +88,6 @@ class SimTask:
         id: task id, e.g. ``warm_up_apple``.
         command: the natural-language command a user would give.
         required: object classes the scene must contain.
-        sequence: builds the paper's motion sequence (sub-tasks) for a scene.
         goal: the task's goal for a scene, as predicates (``core.goals``); the simulator
             checks them on its true state (``success``), the planner's feasibility
             checker on its symbolic state.
@@ -100,7 +99,6 @@ class SimTask:
     id: str
     command: str
     required: tuple[str, ...]
-    sequence: Callable[[Scene], list[SubTask]]
     goal: Callable[[Scene], Goal]
     door_angles: dict[str, float] = field(default_factory=dict)
     needs_hrc: bool = False
@@ -145,56 +143,7 @@ def goal_holds(world: World, goal: Goal) -> tuple[bool, str]:
 
 
 P = Predicate
-
-
-def _c(name: str, *args: object) -> MotionCall:
-    return MotionCall(name, tuple(args))  # type: ignore[arg-type]
-
-
-def put_sequence(obj: str, dest: str, grip: str = "close") -> list[MotionCall]:
-    """The paper's instructive example: init, object, close, init, destination, open, init."""
-    return [
-        _c("move_to_position", "init"),
-        _c("move_to_position", obj),
-        _c("gripper_control", grip),
-        _c("move_to_position", "init"),
-        _c("move_to_position", dest),
-        _c("gripper_control", "open"),
-        _c("move_to_position", "init"),
-    ]
-
-
-def open_sequence(appliance: str) -> list[MotionCall]:
-    return [
-        _c("move_to_position", f"{appliance}_handle"),
-        _c("gripper_control", "close"),
-        _c("base_cycle_move", door_radius(appliance), OPEN_ANGLE_DEG),
-        _c("gripper_control", "open"),
-        _c("move_to_position", "init"),
-    ]
-
-
-def close_sequence(appliance: str) -> list[MotionCall]:
-    return [_c("close_move", appliance), _c("move_to_position", "init")]
-
-
-def power_on_sequence(appliance: str) -> list[MotionCall]:
-    return [
-        _c("move_to_position", f"{appliance}_knob"),
-        _c("gripper_control", "close"),
-        _c("rotate_waist", KNOB_TURN_DEG),
-        _c("gripper_control", "open"),
-        _c("move_to_position", "init"),
-    ]
-
-
-def _put_stack(scene: Scene) -> list[SubTask]:
-    """Put: the apple onto the plate; Stack: the leftmost-labelled cup onto the next one."""
-    cups = sorted(o.name for o in scene.of_class("cup"))
-    return [
-        SubTask("put the apple on the plate", tuple(put_sequence("apple", "plate_above", "close_low"))),
-        SubTask(f"stack {cups[0]} on {cups[1]}", tuple(put_sequence(cups[0], f"{cups[1]}_above"))),
-    ]
+STARTS_OPEN = np.radians(88.0)  # the door angle of tasks that begin with a door open
 
 
 def _put_stack_goal(scene: Scene) -> Goal:
@@ -214,43 +163,9 @@ def _fixed(*preds: Predicate) -> Callable[[Scene], Goal]:
     return lambda scene: tuple(preds)
 
 
-def _warm_up(scene: Scene) -> list[SubTask]:
-    return [
-        SubTask("open the microwave", tuple(open_sequence("microwave"))),
-        SubTask("put the apple into the microwave", tuple(put_sequence("apple", "microwave_inside", "close_low"))),
-        SubTask("close the microwave", tuple(close_sequence("microwave"))),
-        SubTask("power on the microwave", tuple(power_on_sequence("microwave"))),
-    ]
-
-
-def _roast(scene: Scene) -> list[SubTask]:
-    """The paper's roast sub-tasks written with the basic library only (open and close need HRC)."""
-    return [
-        SubTask("open the oven", tuple(open_sequence("oven"))),
-        SubTask("put the apple into the oven", tuple(put_sequence("apple", "oven_inside", "close_low"))),
-        SubTask("close the oven", tuple(close_sequence("oven"))),
-        SubTask("power on the oven", tuple(power_on_sequence("oven"))),
-    ]
-
-
-def _clean_targets(names: list[str], cls_of: Callable[[str], str]) -> list[str]:
-    return sorted(n for n in names if cls_of(n) in ("cup", "bottle"))
-
-
-def _clean(scene: Scene) -> list[SubTask]:
-    out = []
-    for n in _clean_targets(scene.names(), lambda n: scene.get(n).cls):
-        out.append(SubTask(f"put the {n} in the storage box", tuple(put_sequence(n, "storage_box_inside"))))
-    return out
-
-
 def _clean_goal(scene: Scene) -> Goal:
-    return tuple(P("inside", (n, "storage_box")) for n in _clean_targets(scene.names(), lambda n: scene.get(n).cls))
-
-
-def _single(task_id: str, command: str, calls: list[MotionCall], goal: Predicate, **kwargs: object) -> SimTask:
-    """A short-horizon task: one sub-task whose description is the command itself."""
-    return SimTask(task_id, command, (), lambda s: [SubTask(command, tuple(calls))], _fixed(goal), **kwargs)  # type: ignore[arg-type]
+    names = sorted(o.name for o in scene.objects if o.cls in CLEAN_CLASSES)
+    return tuple(P("inside", (n, "storage_box")) for n in names)
 
 
 TASKS: dict[str, SimTask] = {
@@ -260,34 +175,28 @@ TASKS: dict[str, SimTask] = {
             "put_stack",
             "put the apple on the plate and stack the cups",
             ("apple", "plate", "cup", "cup"),
-            _put_stack,
             _put_stack_goal,
         ),
-        _single("open_microwave", "open the microwave", open_sequence("microwave"), P("door_open", ("microwave",))),
-        _single(
+        SimTask("open_microwave", "open the microwave", (), _fixed(P("door_open", ("microwave",)))),
+        SimTask(
             "close_microwave",
             "close the microwave",
-            close_sequence("microwave"),
-            P("door_closed", ("microwave",)),
-            door_angles={"microwave": np.radians(OPEN_ANGLE_DEG)},
+            (),
+            _fixed(P("door_closed", ("microwave",))),
+            door_angles={"microwave": STARTS_OPEN},
         ),
-        _single(
-            "power_on_microwave", "power on the microwave", power_on_sequence("microwave"), P("powered", ("microwave",))
-        ),
-        SimTask("warm_up_apple", "warm up the apple", ("apple",), _warm_up, _heat_goal("microwave")),
+        SimTask("power_on_microwave", "power on the microwave", (), _fixed(P("powered", ("microwave",)))),
+        SimTask("warm_up_apple", "warm up the apple", ("apple",), _heat_goal("microwave")),
         SimTask(
             "clean_table",
             "clean the table",
             ("cup", "bottle", "bottle", "storage_box"),
-            _clean,
             _clean_goal,
             exclusive=("cup", "bottle"),
         ),
-        _single("open_oven", "open the oven", open_sequence("oven"), P("door_open", ("oven",)), needs_hrc=True),
-        _single(
-            "open_cabinet", "open the cabinet", open_sequence("cabinet"), P("door_open", ("cabinet",)), needs_hrc=True
-        ),
-        SimTask("roast_apple", "roast the apple", ("apple",), _roast, _heat_goal("oven"), needs_hrc=True),
+        SimTask("open_oven", "open the oven", (), _fixed(P("door_open", ("oven",))), needs_hrc=True),
+        SimTask("open_cabinet", "open the cabinet", (), _fixed(P("door_open", ("cabinet",))), needs_hrc=True),
+        SimTask("roast_apple", "roast the apple", ("apple",), _heat_goal("oven"), needs_hrc=True),
     )
 }
 

@@ -1,0 +1,223 @@
+"""Sub-task templates: named sub-tasks ("skill calls") and the motion calls each expands into.
+
+``put(apple, plate)``, ``open(microwave)``, ``warm_up(apple)`` … are what a person
+would call the steps of a task; each expands, against a scene, into sub-tasks of
+basic motion calls — the paper's section IV sequences — or, where the DMP library
+has a skill taught for that step, into ``dmp_publish`` calls (the paper's Replace
+edit). The paper's own plan for each of its tasks is a list of such skill calls.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from llmhrc.core import MotionCall, Plan, Scene, SubTask
+from llmhrc.core.catalog import APPLIANCES, CLEAN_CLASSES, DOOR_OPEN, KNOB_ON, Kind, kind_of_label
+from llmhrc.core.goals import Goal, Predicate
+from llmhrc.skills.learned import LearnedSkill
+from llmhrc.skills.naming import skill_key
+
+OPEN_ANGLE_DEG = 88.0  # how far base_cycle_move swings a door open (past DOOR_OPEN, short of the stop)
+KNOB_TURN_DEG = 90.0  # past KNOB_ON
+GENTLE = {"apple"}  # picked with close_low, as in the paper's instructive example
+assert math.radians(OPEN_ANGLE_DEG) > DOOR_OPEN and math.radians(KNOB_TURN_DEG) > KNOB_ON
+
+
+def _c(name: str, *args: str | float) -> MotionCall:
+    return MotionCall(name, tuple(args))
+
+
+def _spoken(name: str) -> str:
+    return name.replace("_", " ")
+
+
+def door_radius(appliance: str) -> float:
+    """The paper's ``radius_door2axis``: hinge to handle, along the door."""
+    return APPLIANCES[appliance].handle_offset
+
+
+def place_target(dest: str) -> str:
+    """Where to release over ``dest``: into appliances, bowls and boxes, onto plates and cups."""
+    inside = kind_of_label(dest) == Kind.APPLIANCE or dest.rstrip("0123456789") in ("bowl", "storage_box")
+    return f"{dest}_inside" if inside else f"{dest}_above"
+
+
+def put_sequence(obj: str, dest_target: str, grip: str | None = None) -> list[MotionCall]:
+    """The paper's instructive example: init, object, close, init, destination, open, init."""
+    grip = grip or ("close_low" if obj.rstrip("0123456789") in GENTLE else "close")
+    return [
+        _c("move_to_position", "init"),
+        _c("move_to_position", obj),
+        _c("gripper_control", grip),
+        _c("move_to_position", "init"),
+        _c("move_to_position", dest_target),
+        _c("gripper_control", "open"),
+        _c("move_to_position", "init"),
+    ]
+
+
+def open_sequence(appliance: str) -> list[MotionCall]:
+    return [
+        _c("move_to_position", f"{appliance}_handle"),
+        _c("gripper_control", "close"),
+        _c("base_cycle_move", door_radius(appliance), OPEN_ANGLE_DEG),
+        _c("gripper_control", "open"),
+        _c("move_to_position", "init"),
+    ]
+
+
+def close_sequence(appliance: str) -> list[MotionCall]:
+    return [_c("close_move", appliance), _c("move_to_position", "init")]
+
+
+def power_on_sequence(appliance: str) -> list[MotionCall]:
+    return [
+        _c("move_to_position", f"{appliance}_knob"),
+        _c("gripper_control", "close"),
+        _c("rotate_waist", KNOB_TURN_DEG),
+        _c("gripper_control", "open"),
+        _c("move_to_position", "init"),
+    ]
+
+
+def _learned_for(action: str, obj: str, learned: Iterable[LearnedSkill]) -> list[str]:
+    """Names of the taught skills for ``action obj``, in segment order (approach, then ``_ex``)."""
+    hits = [s.name for s in learned if skill_key(s.name)[:2] == (action, obj)]
+    return sorted(hits, key=lambda n: skill_key(n)[2])
+
+
+@dataclass(frozen=True)
+class SkillCall:
+    """One sub-task by name, e.g. ``SkillCall("put", ("apple", "plate"))``."""
+
+    name: str
+    args: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        return f"{self.name}({', '.join(self.args)})"
+
+
+@dataclass(frozen=True)
+class Template:
+    """A sub-task template: its arguments' kinds, what it leaves true, and its expansion."""
+
+    name: str
+    params: tuple[str, ...]  # kinds: "graspable", "destination", "appliance", "heater"
+    description: str
+    goal: Callable[..., Goal]
+    expand: Callable[..., list[SubTask]]
+
+
+def _put(obj: str, dest: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+    target = place_target(dest)
+    if kind_of_label(dest) == Kind.APPLIANCE:
+        text = f"put the {_spoken(obj)} into the {_spoken(dest)}"
+    elif target.endswith("_inside"):
+        text = f"put the {_spoken(obj)} in the {_spoken(dest)}"
+    elif kind_of_label(dest) == Kind.GRASPABLE:
+        text = f"stack {obj} on {dest}"
+    else:
+        text = f"put the {_spoken(obj)} on the {_spoken(dest)}"
+    return [SubTask(text, tuple(put_sequence(obj, target)))]
+
+
+def _put_goal(obj: str, dest: str) -> Goal:
+    return (Predicate("inside" if place_target(dest).endswith("_inside") else "on", (obj, dest)),)
+
+
+def _door(action: str, appliance: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+    names = _learned_for(action, appliance, learned)
+    if names:
+        calls = [_c("dmp_publish", n) for n in names] + [_c("gripper_control", "open"), _c("move_to_position", "init")]
+    else:
+        calls = open_sequence(appliance) if action == "open" else close_sequence(appliance)
+    return [SubTask(f"{action} the {_spoken(appliance)}", tuple(calls))]
+
+
+def _power_on(appliance: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+    return [SubTask(f"power on the {_spoken(appliance)}", tuple(power_on_sequence(appliance)))]
+
+
+def _heat(appliance: str) -> Callable[..., list[SubTask]]:
+    def expand(obj: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+        learned = list(learned)
+        return [
+            *_door("open", appliance, learned),
+            *_put(obj, appliance, learned),
+            *_door("close", appliance, learned),
+            *_power_on(appliance, learned),
+        ]
+
+    return expand
+
+
+def _heat_goal(appliance: str) -> Callable[..., Goal]:
+    return lambda obj: (
+        Predicate("inside", (obj, appliance)),
+        Predicate("door_closed", (appliance,)),
+        Predicate("powered", (appliance,)),
+    )
+
+
+TEMPLATES: dict[str, Template] = {
+    t.name: t
+    for t in (
+        Template("put", ("graspable", "destination"), "put an object on or into another", _put_goal, _put),
+        Template("open", ("appliance",), "open an appliance's door",
+                 lambda a: (Predicate("door_open", (a,)),), lambda a, learned=(): _door("open", a, learned)),
+        Template("close", ("appliance",), "close an appliance's door",
+                 lambda a: (Predicate("door_closed", (a,)),), lambda a, learned=(): _door("close", a, learned)),
+        Template("power_on", ("appliance",), "turn an appliance's knob on",
+                 lambda a: (Predicate("powered", (a,)),), _power_on),
+        Template("warm_up", ("graspable",), "heat an object in the microwave", _heat_goal("microwave"),
+                 _heat("microwave")),
+        Template("roast", ("graspable",), "roast an object in the oven", _heat_goal("oven"), _heat("oven")),
+    )
+}  # fmt: skip
+
+
+def expand(calls: Iterable[SkillCall], learned: Iterable[LearnedSkill] = ()) -> Plan:
+    """The plan of skill calls: each template's sub-tasks in order, the goals joined."""
+    learned = list(learned)
+    subtasks: list[SubTask] = []
+    goal: list[Predicate] = []
+    for sc in calls:
+        t = TEMPLATES.get(sc.name)
+        if t is None:
+            raise KeyError(f"unknown sub-task template {sc.name!r}; templates: {', '.join(TEMPLATES)}")
+        if len(sc.args) != len(t.params):
+            raise ValueError(f"{sc}: {t.name} takes {len(t.params)} argument(s) ({', '.join(t.params)})")
+        subtasks += t.expand(*sc.args, learned=learned)
+        goal += [p for p in t.goal(*sc.args) if p not in goal]
+    return Plan(tuple(subtasks), tuple(goal))
+
+
+def clean_targets(scene: Scene) -> list[str]:
+    """What "clean the table" puts away: the cups and bottles, by label."""
+    return sorted(o.name for o in scene.objects if o.cls in CLEAN_CLASSES)
+
+
+def paper_skill_calls(task_id: str, scene: Scene) -> list[SkillCall]:
+    """The paper's plan for one of its tasks, as skill calls (section IV)."""
+    cups = sorted(o.name for o in scene.of_class("cup"))
+    plans: dict[str, Callable[[], list[SkillCall]]] = {
+        "put_stack": lambda: [SkillCall("put", ("apple", "plate")), SkillCall("put", (cups[0], cups[1]))],
+        "open_microwave": lambda: [SkillCall("open", ("microwave",))],
+        "close_microwave": lambda: [SkillCall("close", ("microwave",))],
+        "power_on_microwave": lambda: [SkillCall("power_on", ("microwave",))],
+        "warm_up_apple": lambda: [SkillCall("warm_up", ("apple",))],
+        "clean_table": lambda: [SkillCall("put", (n, "storage_box")) for n in clean_targets(scene)],
+        "open_oven": lambda: [SkillCall("open", ("oven",))],
+        "open_cabinet": lambda: [SkillCall("open", ("cabinet",))],
+        "roast_apple": lambda: [SkillCall("roast", ("apple",))],
+    }
+    if task_id not in plans:
+        raise KeyError(f"no paper plan for task {task_id!r}")
+    return plans[task_id]()
+
+
+def paper_plan(task_id: str, scene: Scene, learned: Iterable[LearnedSkill] = ()) -> Plan:
+    """The paper's motion sequence for a task in ``scene`` (with taught skills where it has them)."""
+    return expand(paper_skill_calls(task_id, scene), learned)

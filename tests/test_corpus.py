@@ -1,0 +1,105 @@
+"""The planner corpus: feasible targets, a split disjoint in phrasing and scene, and the no-LLM baseline."""
+
+import json
+
+import pytest
+
+from llmhrc.cli_planner import shipped_heldout
+from llmhrc.core.goals import parse_goal
+from llmhrc.evaluation.baseline import RetrievalBaseline, mentioned, parse_skill_call
+from llmhrc.evaluation.corpus import HELDOUT_SEEDS, TRAIN_SEEDS, generate, templates_of, write
+from llmhrc.evaluation.planning import default_skills, load_commands
+from llmhrc.planner.feasibility import check
+from llmhrc.planner.schema import plan_from_json
+from llmhrc.robot.sim.tasks import instance
+from llmhrc.skills import library_with
+from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.templates import SkillCall, expand
+
+LEARNED = load_skill_declarations(default_skills())
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("corpus")
+    write(folder / "train.jsonl", generate(300, False, 0, LEARNED))
+    write(folder / "heldout.jsonl", generate(60, True, 0, LEARNED))
+    return folder
+
+
+def _rows(path):
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def test_every_target_plan_passes_the_feasibility_checker(corpus):
+    for row in _rows(corpus / "train.jsonl") + _rows(corpus / "heldout.jsonl"):
+        inst = instance(row["task"], row["seed"])
+        plan = plan_from_json(row["plan"], library_with(LEARNED))
+        v = check(plan, inst.scene, parse_goal(row["goal"]), open_doors=inst.open_doors, learned=LEARNED)
+        assert v.feasible, (row["command"], v.reason)
+        assert (
+            expand([parse_skill_call(s) for s in row["skills"]], LEARNED if row["learned"] else ()).subtasks
+            == plan.subtasks
+        )
+
+
+def test_the_split_shares_no_phrasing_template_and_no_scene(corpus):
+    assert not templates_of(corpus / "train.jsonl") & templates_of(corpus / "heldout.jsonl")
+    assert all(r["seed"] in TRAIN_SEEDS for r in _rows(corpus / "train.jsonl"))
+    assert all(r["seed"] in HELDOUT_SEEDS for r in _rows(corpus / "heldout.jsonl"))
+    assert not templates_of(corpus / "train.jsonl") & templates_of(shipped_heldout())
+
+
+def test_the_shipped_heldout_split_is_what_the_generator_makes_and_plan_eval_reads_it():
+    shipped = _rows(shipped_heldout())
+    again = [e.command for e in generate(len(shipped), True, 0, LEARNED)]
+    assert [r["command"] for r in shipped] == again
+    cases = load_commands(shipped_heldout())
+    assert len(cases) == len(shipped) >= 200 and all(c.goal for c in cases)
+    assert any(c.learned for c in cases)  # roast / oven / cabinet commands plan with the taught skills
+
+
+def test_commands_use_synonyms_and_position_words(corpus):
+    rows = _rows(corpus / "train.jsonl")
+    text = " ".join(r["command"] for r in rows)
+    assert "fruit" in text and "mug" in text and "dish" in text
+    moved = [r for r in rows if r["command"] != r["resolved"]]
+    assert moved and all(
+        any(w in r["command"] for w in ("left", "right", "middle", "first", "second", "last")) for r in moved
+    )
+
+
+def test_the_baseline_reuses_the_nearest_commands_skills_with_this_commands_objects(corpus):
+    base = RetrievalBaseline.from_file(corpus / "train.jsonl")
+    warm = instance("warm_up_apple", 5).scene
+    assert base.plan("please heat up the fruit in the microwave", warm) == [SkillCall("warm_up", ("apple",))]
+    stack = instance("put_stack", 5).scene
+    assert base.plan("put cup2 on top of cup1", stack) == [SkillCall("put", ("cup2", "cup1"))]
+
+
+def test_mentioned_objects_come_in_spoken_order_and_the_longest_phrase_wins():
+    scene = instance("warm_up_apple", 0).scene
+    assert mentioned("put the fruit in the microwave oven", scene) == ["apple", "microwave"]
+
+
+def test_the_baseline_command_scores_exact_match_and_feasibility(corpus):
+    from typer.testing import CliRunner
+
+    from llmhrc.cli import app
+
+    res = CliRunner().invoke(
+        app,
+        [
+            "planner",
+            "baseline",
+            "--train",
+            str(corpus / "train.jsonl"),
+            "--heldout",
+            str(corpus / "heldout.jsonl"),
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["n"] == 60 and 0.5 < doc["exact"] <= doc["feasibility"] + 0.05
+    assert sum(r["exact"] for r in doc["results"]) == round(doc["exact"] * 60)

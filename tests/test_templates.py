@@ -1,0 +1,66 @@
+"""Sub-task templates: skill calls expand into the paper's motion sequences, or into taught skills."""
+
+import pytest
+
+from llmhrc.evaluation.planning import default_skills
+from llmhrc.planner.feasibility import check
+from llmhrc.robot.sim.tasks import TASKS, instance
+from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.templates import SkillCall, expand, paper_plan, paper_skill_calls
+
+PAPER_SKILLS = load_skill_declarations(default_skills())
+
+
+@pytest.mark.parametrize("task_id", list(TASKS))
+@pytest.mark.parametrize("seed", [0, 3])
+def test_the_templates_goals_are_the_simulators_task_goals(task_id, seed):
+    inst = instance(task_id, seed)
+    plan = paper_plan(task_id, inst.scene)
+    assert set(plan.goal) == set(inst.goal)
+
+
+def test_put_expands_into_the_papers_instructive_example():
+    plan = expand([SkillCall("put", ("apple", "plate"))])
+    assert [str(c) for c in plan.calls()] == [
+        "move_to_position(init)",
+        "move_to_position(apple)",
+        "gripper_control(close_low)",
+        "move_to_position(init)",
+        "move_to_position(plate_above)",
+        "gripper_control(open)",
+        "move_to_position(init)",
+    ]
+    assert plan.subtasks[0].description == "put the apple on the plate"
+
+
+def test_warm_up_is_the_papers_four_sub_tasks():
+    plan = expand([SkillCall("warm_up", ("apple",))])
+    assert [st.description for st in plan.subtasks] == [
+        "open the microwave",
+        "put the apple into the microwave",
+        "close the microwave",
+        "power on the microwave",
+    ]
+
+
+def test_taught_skills_replace_the_basic_sequence_where_the_library_has_them():
+    inst = instance("roast_apple", 0)
+    plan = paper_plan("roast_apple", inst.scene, PAPER_SKILLS)
+    calls = [str(c) for c in plan.calls()]
+    assert calls[:2] == ["dmp_publish(open_oven_handle)", "dmp_publish(open_oven_handle_ex)"]
+    assert "dmp_publish(close_oven)" in calls and "base_cycle_move" not in " ".join(calls)
+    assert check(plan, inst.scene, learned=PAPER_SKILLS).feasible
+    assert not check(paper_plan("roast_apple", inst.scene), inst.scene).feasible
+
+
+def test_clean_table_puts_every_cup_and_bottle_in_the_box():
+    inst = instance("clean_table", 0)
+    calls = paper_skill_calls("clean_table", inst.scene)
+    assert {c.args[0] for c in calls} == {o.name for o in inst.scene.objects if o.cls in ("cup", "bottle")}
+
+
+def test_an_unknown_template_or_wrong_arity_is_a_clear_error():
+    with pytest.raises(KeyError, match="unknown sub-task template 'fly'"):
+        expand([SkillCall("fly", ("apple",))])
+    with pytest.raises(ValueError, match="takes 2 argument"):
+        expand([SkillCall("put", ("apple",))])
