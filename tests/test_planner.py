@@ -234,3 +234,24 @@ def test_a_broken_config_file_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.delenv("LLMHRC_LLM_BASE_URL", raising=False)
     with pytest.raises(ConfigError, match="fix or remove it"):
         OpenAIConfig.from_env()
+
+
+def test_skill_mode_expands_the_models_template_choice_into_the_papers_plan(warm):
+    answer = json.dumps({"skills": [{"template": "warm_up", "object": "apple"}]})
+    with RecordedServer([Reply(answer)]) as srv:
+        r = _planner(srv, mode="skills").plan("heat the apple", warm.scene, warm.goal)
+    assert r.verdict.feasible, r.verdict.reason
+    assert [st.description for st in r.plan.subtasks][-1] == "power on the microwave"
+    schema = srv.requests[0]["response_format"]["json_schema"]["schema"]
+    options = schema["properties"]["skills"]["items"]["anyOf"]
+    put = next(o for o in options if o["properties"]["template"]["const"] == "put")
+    assert "banana" not in put["properties"]["object"]["enum"] and "apple" in put["properties"]["object"]["enum"]
+    assert "microwave" in put["properties"]["destination"]["enum"]
+
+
+def test_skill_mode_rejects_an_unknown_template_and_repairs(warm):
+    bad = json.dumps({"skills": [{"template": "teleport", "object": "apple"}]})
+    good = json.dumps({"skills": [{"template": "open", "appliance": "microwave"}]})
+    with RecordedServer([Reply(bad), Reply(good)]) as srv:
+        r = _planner(srv, mode="skills").plan("open it", warm.scene, (warm.goal[0],))
+    assert r.attempts == 2 and "unknown template 'teleport'" in r.problems[0]

@@ -28,6 +28,7 @@ Skills = Annotated[
     typer.Option(help="learned skills the planner may use: a JSON list of declarations, or 'paper' for the "
     "paper's taught skills"),
 ]  # fmt: skip
+Mode = Annotated[str, typer.Option(help="motions: the model writes motion calls; skills: it picks sub-task templates")]
 GENERIC_SCENE_TASK = "put_stack"  # its scenes hold an apple, a plate, cups and every appliance
 MaxTokens = Annotated[
     int | None,
@@ -74,6 +75,7 @@ def plan(
     threads: Threads = 2,
     skills: Skills = None,
     max_tokens: MaxTokens = None,
+    mode: Mode = "motions",
 ) -> None:
     """Plan COMMAND in a simulated scene: sub-tasks, the paper's Pythonic code, the feasibility verdict.
 
@@ -101,7 +103,7 @@ def plan(
     learned = _skills(skills)
     try:
         with _backend(base_url, model, api_key, gguf, threads) as backend:
-            planner = Planner(backend, learned, max_tokens=max_tokens)
+            planner = Planner(backend, learned, max_tokens=max_tokens, mode=mode)
             out = planner.plan(command, inst.scene, the_goal, inst.open_doors)
             if isinstance(out, Clarification) and answer:
                 out = planner.plan(with_choice(command, out, answer), inst.scene, the_goal, inst.open_doors)
@@ -162,6 +164,7 @@ def plan_eval(
     threads: Threads = 2,
     skills: Skills = None,
     max_tokens: MaxTokens = None,
+    mode: Mode = "motions",
 ) -> None:
     """Plan every command of a set and score executability, feasibility and latency."""
     from llmhrc.cli import _progress
@@ -179,7 +182,7 @@ def plan_eval(
     results = []
     try:
         with _backend(base_url, model, api_key, gguf, threads) as backend, _progress() as bar:
-            planner = Planner(backend, learned, max_tokens=max_tokens)
+            planner = Planner(backend, learned, max_tokens=max_tokens, mode=mode)
             job = bar.add_task("planning", total=len(cases))
             for case in cases:
                 results.append(evaluate_case(planner, case))

@@ -24,9 +24,11 @@ from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
 from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
+from llmhrc.planner.skill_mode import skill_prompt, skill_schema, skills_from_json
 from llmhrc.planner.validate import PlanRejectedError, validate
 from llmhrc.skills import LearnedSkill, library_with
 from llmhrc.skills.naming import match_skill
+from llmhrc.skills.templates import expand
 
 MAX_ANSWER_CHARS = 4000  # of a rejected answer, shown back to the model
 
@@ -78,6 +80,8 @@ class Planner:
             answer always fits; a longer one is cut (``finish_reason=length``) and rejected.
         repair: allow one repair round.
         max_subtasks, max_calls: the schema's bounds (sub-tasks per plan, calls per sub-task).
+        mode: ``motions`` — the model writes motion calls (the paper's way); ``skills`` — it
+            picks sub-task templates that code expands (``planner.skill_mode``).
     """
 
     backend: LLMBackend
@@ -86,12 +90,23 @@ class Planner:
     repair: bool = True
     max_subtasks: int = 6
     max_calls: int = 9
+    mode: str = "motions"
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("motions", "skills"):
+            raise ValueError(f"planner mode must be 'motions' or 'skills', not {self.mode!r}")
 
     def token_budget(self) -> int:
-        """Tokens the longest answer the schema allows takes, pretty-printed (~28 per call)."""
-        return self.max_tokens or 16 + self.max_subtasks * (48 + self.max_calls * 28)
+        """Tokens the longest answer the schema allows takes, pretty-printed (~28 per call or skill)."""
+        if self.max_tokens:
+            return self.max_tokens
+        if self.mode == "skills":
+            return 16 + self.max_subtasks * 40
+        return 16 + self.max_subtasks * (48 + self.max_calls * 28)
 
     def messages(self, command: str, scene: Scene) -> list[Message]:
+        if self.mode == "skills":
+            return [{"role": "system", "content": skill_prompt(scene)}, {"role": "user", "content": command}]
         system = system_prompt(scene, [(s.name, s.description) for s in self.learned], library_with(self.learned))
         return [
             {"role": "system", "content": system + "\n\n" + format_instructions()},
@@ -99,6 +114,8 @@ class Planner:
         ]
 
     def schema(self, scene: Scene) -> dict:
+        if self.mode == "skills":
+            return skill_schema(scene.names(), self.max_subtasks)
         return plan_schema(
             scene.names(), library_with(self.learned), [s.name for s in self.learned], self.max_subtasks, self.max_calls
         )
@@ -167,6 +184,14 @@ class Planner:
                 [],
             )
         library = library_with(self.learned)
+        if self.mode == "skills":
+            try:
+                plan = expand(skills_from_json(json.loads(text)), self.learned)
+            except json.JSONDecodeError as e:
+                return None, [f"the answer is not JSON ({e.msg} at char {e.pos})"], []
+            except (PlanParseError, ValueError, KeyError) as e:
+                return None, [str(e)], []
+            return Plan(plan.subtasks), validate(plan, scene, self.learned), []
         try:
             plan = plan_from_json(json.loads(text), library)
         except json.JSONDecodeError as je:

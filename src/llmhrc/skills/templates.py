@@ -104,7 +104,7 @@ class Template:
     """A sub-task template: its arguments' kinds, what it leaves true, and its expansion."""
 
     name: str
-    params: tuple[str, ...]  # kinds: "graspable", "destination", "appliance", "heater"
+    params: tuple[str, ...]  # argument kinds: "graspable", "destination", "appliance"
     description: str
     goal: Callable[..., Goal]
     expand: Callable[..., list[SubTask]]
@@ -221,3 +221,13 @@ def paper_skill_calls(task_id: str, scene: Scene) -> list[SkillCall]:
 def paper_plan(task_id: str, scene: Scene, learned: Iterable[LearnedSkill] = ()) -> Plan:
     """The paper's motion sequence for a task in ``scene`` (with taught skills where it has them)."""
     return expand(paper_skill_calls(task_id, scene), learned)
+
+
+def arguments_for(kind: str, names: Iterable[str]) -> list[str]:
+    """The scene names a template argument of ``kind`` may take."""
+    kinds = {
+        "graspable": (Kind.GRASPABLE,),
+        "destination": (Kind.GRASPABLE, Kind.CONTAINER, Kind.APPLIANCE),
+        "appliance": (Kind.APPLIANCE,),
+    }[kind]
+    return [n for n in names if kind_of_label(n) in kinds]
