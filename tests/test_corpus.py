@@ -103,3 +103,11 @@ def test_the_baseline_command_scores_exact_match_and_feasibility(corpus):
     doc = json.loads(res.stdout)
     assert doc["n"] == 60 and 0.5 < doc["exact"] <= doc["feasibility"]  # an exact plan is a feasible one
     assert sum(r["exact"] for r in doc["results"]) == round(doc["exact"] * 60)
+
+
+def test_few_shot_examples_come_from_the_nearest_training_commands_in_either_answer_format(corpus):
+    base = RetrievalBaseline.from_file(corpus / "train.jsonl")
+    shots = base.examples("heat up the fruit in the microwave", k=3, mode="skills")
+    assert len(shots) == 3 and all(json.loads(a)["skills"] for _, a in shots)
+    (_cmd, answer), *_ = base.examples("heat up the fruit in the microwave", k=1, mode="motions")
+    assert json.loads(answer)["subtasks"][0]["calls"][0]["function"] == "move_to_position"

@@ -255,3 +255,15 @@ def test_skill_mode_rejects_an_unknown_template_and_repairs(warm):
     with RecordedServer([Reply(bad), Reply(good)]) as srv:
         r = _planner(srv, mode="skills").plan("open it", warm.scene, (warm.goal[0],))
     assert r.attempts == 2 and "unknown template 'teleport'" in r.problems[0]
+
+
+def test_retrieved_examples_are_shown_as_earlier_turns(warm):
+    answer = json.dumps({"skills": [{"template": "open", "appliance": "microwave"}]})
+    shots = [("open the oven", '{"skills":[{"template":"open","appliance":"oven"}]}')]
+    with RecordedServer([Reply(answer)]) as srv:
+        planner = _planner(srv, mode="skills")
+        planner.examples = lambda cmd: shots
+        planner.plan("open the microwave", warm.scene)
+    roles = [m["role"] for m in srv.requests[0]["messages"]]
+    assert roles == ["system", "user", "assistant", "user"]
+    assert srv.requests[0]["messages"][1]["content"] == "open the oven"

@@ -64,3 +64,5 @@ def test_an_unknown_template_or_wrong_arity_is_a_clear_error():
         expand([SkillCall("fly", ("apple",))])
     with pytest.raises(ValueError, match="takes 2 argument"):
         expand([SkillCall("put", ("apple",))])
+    with pytest.raises(ValueError, match="must differ"):
+        expand([SkillCall("put", ("cup1", "cup1"))])

@@ -165,6 +165,10 @@ def plan_eval(
     skills: Skills = None,
     max_tokens: MaxTokens = None,
     mode: Mode = "motions",
+    examples: Annotated[
+        Path | None, typer.Option(help="retrieval-augmented few-shot: a corpus file whose nearest commands are shown")
+    ] = None,
+    shots: Annotated[int, typer.Option(help="how many nearest examples to show")] = 3,
 ) -> None:
     """Plan every command of a set and score executability, feasibility and latency."""
     from llmhrc.cli import _progress
@@ -183,6 +187,11 @@ def plan_eval(
     try:
         with _backend(base_url, model, api_key, gguf, threads) as backend, _progress() as bar:
             planner = Planner(backend, learned, max_tokens=max_tokens, mode=mode)
+            if examples is not None:
+                from llmhrc.evaluation.baseline import RetrievalBaseline
+
+                retrieval = RetrievalBaseline.from_file(examples)
+                planner.examples = lambda cmd: retrieval.examples(cmd, shots, mode)
             job = bar.add_task("planning", total=len(cases))
             for case in cases:
                 results.append(evaluate_case(planner, case))

@@ -41,16 +41,18 @@ class RetrievalBaseline:
 
     commands: list[str]
     skills: list[list[SkillCall]]
+    learned: list[bool] | None = None  # the example planned with the paper's taught skills
 
     @staticmethod
     def from_file(path: str | Path) -> RetrievalBaseline:
-        cmds, skills = [], []
+        cmds, skills, learned = [], [], []
         for line in Path(path).read_text().splitlines():
             if line.strip():
                 d = json.loads(line)
                 cmds.append(d["resolved"])
                 skills.append([parse_skill_call(s) for s in d["skills"]])
-        return RetrievalBaseline(cmds, skills)
+                learned.append(bool(d.get("learned")))
+        return RetrievalBaseline(cmds, skills, learned)
 
     def __post_init__(self) -> None:
         vocab: dict[str, int] = {}
@@ -65,16 +67,39 @@ class RetrievalBaseline:
                 m[i, vocab[k]] = v
         self._matrix = m / np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-9)
 
-    def nearest(self, command: str) -> int:
+    def nearest(self, command: str, k: int = 1) -> list[int]:
+        """Indices of the ``k`` training commands most like ``command``, best first."""
         v = np.zeros(len(self._vocab), dtype=np.float32)
-        for k, n in _trigrams(command).items():
-            if k in self._vocab:
-                v[self._vocab[k]] = n
-        return int(np.argmax(self._matrix @ (v / max(float(np.linalg.norm(v)), 1e-9))))
+        for g, n in _trigrams(command).items():
+            if g in self._vocab:
+                v[self._vocab[g]] = n
+        sims = self._matrix @ (v / max(float(np.linalg.norm(v)), 1e-9))
+        return [int(i) for i in np.argsort(-sims, kind="stable")[:k]]
+
+    def examples(self, command: str, k: int = 3, mode: str = "skills") -> list[tuple[str, str]]:
+        """(command, answer) of the ``k`` nearest training commands, for few-shot prompts.
+
+        The answer is in ``mode``'s format: skill calls, or their expansion into motion calls.
+        """
+        from llmhrc.evaluation.planning import default_skills
+        from llmhrc.planner.schema import plan_to_json
+        from llmhrc.planner.skill_mode import skills_to_json
+        from llmhrc.skills.learned import load_skill_declarations
+        from llmhrc.skills.templates import expand
+
+        out = []
+        for i in self.nearest(command, k):
+            if mode == "skills":
+                answer = skills_to_json(self.skills[i])
+            else:
+                taught = load_skill_declarations(default_skills()) if self.learned and self.learned[i] else ()
+                answer = plan_to_json(expand(self.skills[i], taught))
+            out.append((self.commands[i], json.dumps(answer, separators=(",", ":"))))
+        return out
 
     def plan(self, command: str, scene: Scene) -> list[SkillCall]:
         """Skill calls for a resolved ``command`` in ``scene``."""
-        shape = self.skills[self.nearest(command)]
+        shape = self.skills[self.nearest(command)[0]]
         if shape and all(c.name == "put" and c.args[1] == "storage_box" for c in shape) and len(shape) > 1:
             return [SkillCall("put", (n, "storage_box")) for n in clean_targets(scene)]  # "clean the table"
         named = mentioned(command, scene)

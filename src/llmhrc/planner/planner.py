@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from llmhrc.core import MotionCall, Plan, Scene, SubTask, UnknownObjectError
@@ -82,6 +82,8 @@ class Planner:
         max_subtasks, max_calls: the schema's bounds (sub-tasks per plan, calls per sub-task).
         mode: ``motions`` — the model writes motion calls (the paper's way); ``skills`` — it
             picks sub-task templates that code expands (``planner.skill_mode``).
+        examples: solved examples for a command — (command, answer) pairs shown to the
+            model as earlier turns (retrieval-augmented few-shot); None for zero-shot.
     """
 
     backend: LLMBackend
@@ -91,6 +93,7 @@ class Planner:
     max_subtasks: int = 6
     max_calls: int = 9
     mode: str = "motions"
+    examples: Callable[[str], list[tuple[str, str]]] | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("motions", "skills"):
@@ -105,11 +108,15 @@ class Planner:
         return 16 + self.max_subtasks * (48 + self.max_calls * 28)
 
     def messages(self, command: str, scene: Scene) -> list[Message]:
+        shots: list[Message] = []
+        for cmd, answer in self.examples(command) if self.examples else ():
+            shots += [{"role": "user", "content": cmd}, {"role": "assistant", "content": answer}]
         if self.mode == "skills":
-            return [{"role": "system", "content": skill_prompt(scene)}, {"role": "user", "content": command}]
+            return [{"role": "system", "content": skill_prompt(scene)}, *shots, {"role": "user", "content": command}]
         system = system_prompt(scene, [(s.name, s.description) for s in self.learned], library_with(self.learned))
         return [
             {"role": "system", "content": system + "\n\n" + format_instructions()},
+            *shots,
             {"role": "user", "content": command},
         ]
 

@@ -60,6 +60,15 @@ def skills_from_json(data: Any) -> list[SkillCall]:
     return out
 
 
+def skills_to_json(calls: list[SkillCall]) -> dict[str, Any]:
+    """The schema-shaped answer for ``calls`` (for few-shot examples)."""
+    out = []
+    for c in calls:
+        t = TEMPLATES[c.name]
+        out.append({"template": c.name, **{ARG_NAMES[k]: v for k, v in zip(t.params, c.args)}})
+    return {"skills": out}
+
+
 def describe_templates() -> str:
     lines = []
     for t in TEMPLATES.values():

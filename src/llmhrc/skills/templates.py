@@ -189,6 +189,8 @@ def expand(calls: Iterable[SkillCall], learned: Iterable[LearnedSkill] = ()) -> 
             raise KeyError(f"unknown sub-task template {sc.name!r}; templates: {', '.join(TEMPLATES)}")
         if len(sc.args) != len(t.params):
             raise ValueError(f"{sc}: {t.name} takes {len(t.params)} argument(s) ({', '.join(t.params)})")
+        if len(set(sc.args)) != len(sc.args):
+            raise ValueError(f"{sc}: the object and its destination must differ")
         subtasks += t.expand(*sc.args, learned=learned)
         goal += [p for p in t.goal(*sc.args) if p not in goal]
     return Plan(tuple(subtasks), tuple(goal))
