@@ -37,10 +37,8 @@ def test_every_target_plan_passes_the_feasibility_checker(corpus):
         plan = plan_from_json(row["plan"], library_with(LEARNED))
         v = check(plan, inst.scene, parse_goal(row["goal"]), open_doors=inst.open_doors, learned=LEARNED)
         assert v.feasible, (row["command"], v.reason)
-        assert (
-            expand([parse_skill_call(s) for s in row["skills"]], LEARNED if row["learned"] else ()).subtasks
-            == plan.subtasks
-        )
+        calls = [parse_skill_call(s) for s in row["skills"]]
+        assert expand(calls, LEARNED if row["learned"] else (), inst.scene).subtasks == plan.subtasks
 
 
 def test_the_split_shares_no_phrasing_template_and_no_scene(corpus):

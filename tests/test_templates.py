@@ -55,8 +55,13 @@ def test_taught_skills_replace_the_basic_sequence_where_the_library_has_them():
 
 def test_clean_table_puts_every_cup_and_bottle_in_the_box():
     inst = instance("clean_table", 0)
-    calls = paper_skill_calls("clean_table", inst.scene)
-    assert {c.args[0] for c in calls} == {o.name for o in inst.scene.objects if o.cls in ("cup", "bottle")}
+    assert paper_skill_calls("clean_table", inst.scene) == [SkillCall("clean_table")]
+    plan = paper_plan("clean_table", inst.scene)
+    moved = {st.calls[1].args[0] for st in plan.subtasks}
+    assert moved == {o.name for o in inst.scene.objects if o.cls in ("cup", "bottle")}
+    assert all(st.calls[4].args[0] == "storage_box_inside" for st in plan.subtasks)
+    with pytest.raises(ValueError, match="needs the scene"):
+        expand([SkillCall("clean_table")])
 
 
 def test_an_unknown_template_or_wrong_arity_is_a_clear_error():

@@ -18,7 +18,7 @@ import numpy as np
 
 from llmhrc.core import Scene
 from llmhrc.evaluation.corpus import NOUNS
-from llmhrc.skills.templates import TEMPLATES, SkillCall, clean_targets
+from llmhrc.skills.templates import TEMPLATES, SkillCall
 
 _CALL = re.compile(r"^(\w+)\((.*)\)$")
 
@@ -42,17 +42,19 @@ class RetrievalBaseline:
     commands: list[str]
     skills: list[list[SkillCall]]
     learned: list[bool] | None = None  # the example planned with the paper's taught skills
+    origins: list[tuple[str, int]] | None = None  # (task, seed) of each example's scene
 
     @staticmethod
     def from_file(path: str | Path) -> RetrievalBaseline:
-        cmds, skills, learned = [], [], []
+        cmds, skills, learned, origins = [], [], [], []
         for line in Path(path).read_text().splitlines():
             if line.strip():
                 d = json.loads(line)
                 cmds.append(d["resolved"])
                 skills.append([parse_skill_call(s) for s in d["skills"]])
                 learned.append(bool(d.get("learned")))
-        return RetrievalBaseline(cmds, skills, learned)
+                origins.append((d["task"], int(d["seed"])))
+        return RetrievalBaseline(cmds, skills, learned, origins)
 
     def __post_init__(self) -> None:
         vocab: dict[str, int] = {}
@@ -84,6 +86,7 @@ class RetrievalBaseline:
         from llmhrc.evaluation.planning import default_skills
         from llmhrc.planner.schema import plan_to_json
         from llmhrc.planner.skill_mode import skills_to_json
+        from llmhrc.robot.sim.tasks import instance
         from llmhrc.skills.learned import load_skill_declarations
         from llmhrc.skills.templates import expand
 
@@ -93,15 +96,14 @@ class RetrievalBaseline:
                 answer = skills_to_json(self.skills[i])
             else:
                 taught = load_skill_declarations(default_skills()) if self.learned and self.learned[i] else ()
-                answer = plan_to_json(expand(self.skills[i], taught))
+                scene = instance(*self.origins[i]).scene if self.origins else None
+                answer = plan_to_json(expand(self.skills[i], taught, scene))
             out.append((self.commands[i], json.dumps(answer, separators=(",", ":"))))
         return out
 
     def plan(self, command: str, scene: Scene) -> list[SkillCall]:
         """Skill calls for a resolved ``command`` in ``scene``."""
         shape = self.skills[self.nearest(command)[0]]
-        if shape and all(c.name == "put" and c.args[1] == "storage_box" for c in shape) and len(shape) > 1:
-            return [SkillCall("put", (n, "storage_box")) for n in clean_targets(scene)]  # "clean the table"
         named = mentioned(command, scene)
         out: list[SkillCall] = []
         k = 0
@@ -153,7 +155,7 @@ def score_baseline(baseline: RetrievalBaseline, heldout: str | Path) -> dict:
         calls = baseline.plan(d["resolved"], inst.scene)
         latency = time.perf_counter() - t0
         try:
-            plan = expand(calls, learned if d.get("learned") else ())
+            plan = expand(calls, learned if d.get("learned") else (), inst.scene)
             ok = check(plan, inst.scene, parse_goal(d["goal"]), open_doors=inst.open_doors, learned=learned).feasible
         except (KeyError, ValueError):
             ok = False

@@ -187,11 +187,7 @@ def _one(
         if "storage_box" not in names or not targets:
             return None
         tid, text = _phrase(family, rng, heldout)
-        return (
-            tid,
-            text.format(d=_say("storage_box", scene, rng)),
-            [SkillCall("put", (n, "storage_box")) for n in targets],
-        )
+        return tid, text.format(d=_say("storage_box", scene, rng)), [SkillCall("clean_table")]
     raise KeyError(family)
 
 
@@ -241,7 +237,7 @@ def generate(
             cmd = joiner.format(a=cmd, b=second[1])
             tid = f"{tid}+{second[0]}+join/{ji}"
             calls = calls + second[2]
-        plan = expand(calls, learned or ())
+        plan = expand(calls, learned or (), inst.scene)
         uses_learned = any(c.name == "dmp_publish" for c in plan.calls())
         v = check(plan, inst.scene, open_doors=inst.open_doors, learned=learned or ())
         if not v.feasible:

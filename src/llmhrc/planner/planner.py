@@ -193,7 +193,7 @@ class Planner:
         library = library_with(self.learned)
         if self.mode == "skills":
             try:
-                plan = expand(skills_from_json(json.loads(text)), self.learned)
+                plan = expand(skills_from_json(json.loads(text)), self.learned, scene)
             except json.JSONDecodeError as e:
                 return None, [f"the answer is not JSON ({e.msg} at char {e.pos})"], []
             except (PlanParseError, ValueError, KeyError) as e:

@@ -174,16 +174,29 @@ TEMPLATES: dict[str, Template] = {
         Template("warm_up", ("graspable",), "heat an object in the microwave", _heat_goal("microwave"),
                  _heat("microwave")),
         Template("roast", ("graspable",), "roast an object in the oven", _heat_goal("oven"), _heat("oven")),
+        # a macro: one put per cup and bottle on the table, so it needs the scene (see ``expand``)
+        Template("clean_table", (), "put every cup and bottle into the storage box", lambda: (), lambda learned=(): []),
     )
 }  # fmt: skip
 
 
-def expand(calls: Iterable[SkillCall], learned: Iterable[LearnedSkill] = ()) -> Plan:
-    """The plan of skill calls: each template's sub-tasks in order, the goals joined."""
+def expand(calls: Iterable[SkillCall], learned: Iterable[LearnedSkill] = (), scene: Scene | None = None) -> Plan:
+    """The plan of skill calls: each template's sub-tasks in order, the goals joined.
+
+    ``clean_table`` becomes one ``put(x, storage_box)`` per cup and bottle in ``scene``.
+    """
     learned = list(learned)
     subtasks: list[SubTask] = []
     goal: list[Predicate] = []
+    flat: list[SkillCall] = []
     for sc in calls:
+        if sc.name == "clean_table":
+            if scene is None:
+                raise ValueError("clean_table needs the scene to know what is on the table")
+            flat += [SkillCall("put", (n, "storage_box")) for n in clean_targets(scene)]
+        else:
+            flat.append(sc)
+    for sc in flat:
         t = TEMPLATES.get(sc.name)
         if t is None:
             raise KeyError(f"unknown sub-task template {sc.name!r}; templates: {', '.join(TEMPLATES)}")
@@ -210,7 +223,7 @@ def paper_skill_calls(task_id: str, scene: Scene) -> list[SkillCall]:
         "close_microwave": lambda: [SkillCall("close", ("microwave",))],
         "power_on_microwave": lambda: [SkillCall("power_on", ("microwave",))],
         "warm_up_apple": lambda: [SkillCall("warm_up", ("apple",))],
-        "clean_table": lambda: [SkillCall("put", (n, "storage_box")) for n in clean_targets(scene)],
+        "clean_table": lambda: [SkillCall("clean_table")],
         "open_oven": lambda: [SkillCall("open", ("oven",))],
         "open_cabinet": lambda: [SkillCall("open", ("cabinet",))],
         "roast_apple": lambda: [SkillCall("roast", ("apple",))],
@@ -222,7 +235,7 @@ def paper_skill_calls(task_id: str, scene: Scene) -> list[SkillCall]:
 
 def paper_plan(task_id: str, scene: Scene, learned: Iterable[LearnedSkill] = ()) -> Plan:
     """The paper's motion sequence for a task in ``scene`` (with taught skills where it has them)."""
-    return expand(paper_skill_calls(task_id, scene), learned)
+    return expand(paper_skill_calls(task_id, scene), learned, scene)
 
 
 def arguments_for(kind: str, names: Iterable[str]) -> list[str]:
