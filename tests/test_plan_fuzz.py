@@ -1,4 +1,4 @@
-"""Fuzz: 12,000 generated LLM answers through the parser and the validator. No crash, nothing executes."""
+"""Fuzz: 14,000 generated LLM answers through the parser and the validator. No crash, nothing executes."""
 
 import builtins
 import contextlib
@@ -102,3 +102,19 @@ def test_the_fuzzed_payloads_left_no_trace():
     import os
 
     assert not os.path.exists("/tmp/llmhrc_fuzz_pwned")
+
+
+SKILL_PLANNER = Planner(_NoModel(), LEARNED, mode="skills")
+skill_item = st.fixed_dictionaries(
+    {"template": st.sampled_from(["put", "open", "close", "power_on", "warm_up", "roast", "clean_table", "fly"])},
+    optional={k: scalars for k in ("object", "destination", "appliance", "x")},
+)
+skill_answer = st.fixed_dictionaries({"skills": st.lists(skill_item | json_any, max_size=4)}) | json_any
+
+
+@settings(max_examples=2000, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@given(skill_answer)
+def test_generated_skill_mode_answers_never_crash(data):
+    with _nothing_may_execute():
+        plan, problems, _ = SKILL_PLANNER.read_answer(json.dumps(data, allow_nan=True), "stop", "do it", SCENE)
+    assert plan is not None or problems
