@@ -90,6 +90,7 @@ def parse_code(text: str, functions: Iterable[str], *, command: str = "") -> Pla
     try:
         with warnings.catch_warnings():  # odd literals in model output are not the user's problem
             warnings.simplefilter("ignore", SyntaxWarning)
+            warnings.simplefilter("ignore", DeprecationWarning)  # invalid escapes in string literals
             tree = ast.parse(source)
     except SyntaxError as e:
         raise PlanParseError(f"line {e.lineno}: not valid Python after normalising: {e.msg}") from None
