@@ -43,13 +43,13 @@ def _backend(base_url: str | None, model: str | None, api_key: str | None, gguf:
 
 
 def _skills(path: Path | None):
-    from llmhrc.evaluation.planning import default_skills
+    from llmhrc.evaluation.planning import paper_skills
     from llmhrc.skills.learned import load_skill_declarations
 
     if path is None:
         return []
     try:
-        return load_skill_declarations(default_skills() if str(path) == "paper" else path)
+        return list(paper_skills()) if str(path) == "paper" else load_skill_declarations(path)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
 
@@ -242,11 +242,10 @@ def planner_corpus(
     """Generate the command corpus: the paper's task families in many phrasings over random scenes."""
     from llmhrc.cli import _progress
     from llmhrc.evaluation.corpus import generate, write
-    from llmhrc.evaluation.planning import default_skills
-    from llmhrc.skills.learned import load_skill_declarations
+    from llmhrc.evaluation.planning import paper_skills
 
     folder = out or _corpus_dir()
-    learned = load_skill_declarations(default_skills())
+    learned = list(paper_skills())
     with _progress() as bar:
         counts = {}
         for name, n, held in (("train", train, False), ("heldout", heldout, True)):

@@ -83,11 +83,10 @@ class RetrievalBaseline:
 
         The answer is in ``mode``'s format: skill calls, or their expansion into motion calls.
         """
-        from llmhrc.evaluation.planning import default_skills
+        from llmhrc.evaluation.planning import paper_skills
         from llmhrc.planner.schema import plan_to_json
         from llmhrc.planner.skill_mode import skills_to_json
         from llmhrc.robot.sim.tasks import instance
-        from llmhrc.skills.learned import load_skill_declarations
         from llmhrc.skills.templates import expand
 
         out = []
@@ -95,7 +94,7 @@ class RetrievalBaseline:
             if mode == "skills":
                 answer = skills_to_json(self.skills[i])
             else:
-                taught = load_skill_declarations(default_skills()) if self.learned and self.learned[i] else ()
+                taught = paper_skills() if self.learned and self.learned[i] else ()
                 scene = instance(*self.origins[i]).scene if self.origins else None
                 answer = plan_to_json(expand(self.skills[i], taught, scene))
             out.append((self.commands[i], json.dumps(answer, separators=(",", ":"))))
@@ -110,7 +109,7 @@ class RetrievalBaseline:
         for c in shape:
             t = TEMPLATES[c.name]
             args = list(c.args)
-            for i, _kind in enumerate(t.params):
+            for i in range(len(t.params)):
                 if k < len(named):
                     args[i] = named[k]
                     k += 1
@@ -138,13 +137,12 @@ def score_baseline(baseline: RetrievalBaseline, heldout: str | Path) -> dict:
     import time
 
     from llmhrc.core.goals import parse_goal
-    from llmhrc.evaluation.planning import default_skills
+    from llmhrc.evaluation.planning import paper_skills
     from llmhrc.planner.feasibility import check
     from llmhrc.robot.sim.tasks import instance
-    from llmhrc.skills.learned import load_skill_declarations
     from llmhrc.skills.templates import expand
 
-    learned = load_skill_declarations(default_skills())
+    learned = paper_skills()
     rows = []
     for line in Path(heldout).read_text().splitlines():
         if not line.strip():

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import random
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from llmhrc.core import Scene
@@ -106,11 +106,9 @@ class Example:
     goal: list[str]
     learned: bool = False
     split: str = "train"
-    extra: dict = field(default_factory=dict)
 
     def to_json(self, with_plan: bool = True) -> str:
         d = asdict(self)
-        d.pop("extra")
         if not with_plan:
             d.pop("plan")
         return json.dumps(d)
@@ -153,10 +151,9 @@ def _one(
     if family in ("put", "put_in", "stack"):
         dests = {
             "put": [n for n in names if scene.get(n).cls == "plate"],
-            "put_in": [n for n in names if scene.get(n).cls in ("bowl", "storage_box", "microwave")],
+            "put_in": [n for n in names if scene.get(n).cls in ("bowl", "storage_box")],
             "stack": [n for n in names if scene.get(n).cls == "cup"],
         }[family]
-        dests = [d for d in dests if not (family == "put_in" and d == "microwave")]
         objs = [n for n in graspables if family != "stack" or scene.get(n).cls == "cup"]
         pairs = [(o, d) for o in objs for d in dests if o != d]
         if not pairs:

@@ -14,6 +14,7 @@ import statistics
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field, replace
+from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ from llmhrc.planner.code import to_code
 from llmhrc.planner.planner import Planner
 from llmhrc.planner.validate import PlanRejectedError
 from llmhrc.robot.sim.tasks import TASKS, instance
-from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.learned import LearnedSkill, load_skill_declarations
 
 ASK = "ask"
 
@@ -38,6 +39,12 @@ def default_commands() -> Path:
 def default_skills() -> Path:
     """Declarations of the paper's taught skills (what each one does), for planning with HRC."""
     return Path(str(resources.files("llmhrc.planner") / "data" / "paper_skills.json"))
+
+
+@cache
+def paper_skills() -> tuple[LearnedSkill, ...]:
+    """The paper's taught skills, read once from ``default_skills()``."""
+    return tuple(load_skill_declarations(default_skills()))
 
 
 @dataclass(frozen=True)
@@ -106,7 +113,7 @@ def evaluate_case(planner: Planner, case: CommandCase) -> CaseResult:
     goal = inst.goal if case.goal == () else case.goal
     shown = "ask" if goal is None else format_goal(goal)
     if case.learned and not planner.learned:
-        planner = replace(planner, learned=load_skill_declarations(default_skills()))
+        planner = replace(planner, learned=list(paper_skills()))
     t0 = time.perf_counter()
     try:
         out = planner.plan(case.command, inst.scene, goal or (), inst.open_doors)

@@ -190,7 +190,6 @@ class Planner:
                 [f"the answer was cut off at {self.token_budget()} tokens (finish_reason=length): be shorter"],
                 [],
             )
-        library = library_with(self.learned)
         if self.mode == "skills":
             try:
                 plan = expand(skills_from_json(json.loads(text)), self.learned, scene)
@@ -199,6 +198,7 @@ class Planner:
             except (PlanParseError, ValueError, KeyError) as e:
                 return None, [str(e)], []
             return Plan(plan.subtasks), validate(plan, scene, self.learned), []
+        library = library_with(self.learned)
         try:
             plan = plan_from_json(json.loads(text), library)
         except json.JSONDecodeError as je:
