@@ -6,9 +6,10 @@ import pytest
 
 from llmhrc.cli_planner import shipped_heldout
 from llmhrc.core.goals import parse_goal
-from llmhrc.evaluation.baseline import RetrievalBaseline, mentioned, parse_skill_call
+from llmhrc.evaluation.baseline import RetrievalBaseline, mentioned
 from llmhrc.evaluation.corpus import HELDOUT_SEEDS, TRAIN_SEEDS, generate, templates_of, write
 from llmhrc.evaluation.planning import default_skills, load_commands
+from llmhrc.planner.examples import ExampleBank, parse_skill_call, shipped_examples
 from llmhrc.planner.feasibility import check
 from llmhrc.planner.schema import plan_from_json
 from llmhrc.robot.sim.tasks import instance
@@ -46,6 +47,13 @@ def test_the_split_shares_no_phrasing_template_and_no_scene(corpus):
     assert all(r["seed"] in TRAIN_SEEDS for r in _rows(corpus / "train.jsonl"))
     assert all(r["seed"] in HELDOUT_SEEDS for r in _rows(corpus / "heldout.jsonl"))
     assert not templates_of(corpus / "train.jsonl") & templates_of(shipped_heldout())
+
+
+def test_the_shipped_training_split_is_what_the_generator_makes_and_shares_no_template_with_the_heldout():
+    shipped = _rows(shipped_examples())
+    again = [e.command for e in generate(len(shipped), False, 0, LEARNED)]
+    assert [r["command"] for r in shipped] == again and len(shipped) >= 1500
+    assert not templates_of(shipped_examples()) & templates_of(shipped_heldout())
 
 
 def test_the_shipped_heldout_split_is_what_the_generator_makes_and_plan_eval_reads_it():
@@ -104,8 +112,27 @@ def test_the_baseline_command_scores_exact_match_and_feasibility(corpus):
 
 
 def test_few_shot_examples_come_from_the_nearest_training_commands_in_either_answer_format(corpus):
-    base = RetrievalBaseline.from_file(corpus / "train.jsonl")
-    shots = base.examples("heat up the fruit in the microwave", k=3, mode="skills")
+    bank = ExampleBank.from_file(corpus / "train.jsonl", "trigram")
+    shots = bank.examples("heat up the apple in the microwave", k=3, mode="skills")
     assert len(shots) == 3 and all(json.loads(a)["skills"] for _, a in shots)
-    (_cmd, answer), *_ = base.examples("heat up the fruit in the microwave", k=1, mode="motions")
+    (_cmd, answer), *_ = bank.examples("heat up the apple in the microwave", k=1, mode="motions")
     assert json.loads(answer)["subtasks"][0]["calls"][0]["function"] == "move_to_position"
+
+
+def test_minilm_retrieval_finds_paraphrases_that_share_few_letters(corpus):
+    bank = ExampleBank.from_file(corpus / "train.jsonl", "minilm")
+    (i,) = bank.nearest("heat up the apple", k=1)
+    assert [c.name for c in bank.skills[i]] == ["warm_up"], bank.commands[i]
+    (i,) = bank.nearest("tidy everything away", k=1)
+    assert [c.name for c in bank.skills[i]] == ["clean_table"], bank.commands[i]
+
+
+def test_a_malformed_example_file_names_its_bad_line(tmp_path):
+    bad = tmp_path / "train.jsonl"
+    bad.write_text(
+        '{"resolved": "put cup on plate", "skills": ["put(cup, plate)"], "task": "put_stack", "seed": 1}\n{oops\n'
+    )
+    with pytest.raises(ValueError, match=r"train.jsonl:2 is not a corpus example"):
+        ExampleBank.from_file(bad, "trigram")
+    with pytest.raises(FileNotFoundError, match="llmhrc planner corpus"):
+        ExampleBank.from_file(tmp_path / "missing.jsonl")

@@ -26,3 +26,22 @@ def test_the_embedded_model_answers_a_schema_valid_plan_that_validates():
     assert not backend.server.running
     with pytest.raises(OSError):
         urllib.request.urlopen(url.removesuffix("/v1") + "/health", timeout=2)
+
+
+def test_the_adapter_setting_is_a_file_none_or_the_shipped_one_for_the_packaged_model(tmp_path, monkeypatch):
+    from llmhrc.planner.backends.base import LLMUnavailableError
+    from llmhrc.planner.backends.embedded import ENV_LORA, shipped_adapter
+
+    monkeypatch.delenv(ENV_LORA, raising=False)
+    monkeypatch.setenv("LLMHRC_CONFIG", str(tmp_path / "absent.toml"))
+    assert EmbeddedConfig(lora="none").lora_path() is None
+    with pytest.raises(LLMUnavailableError, match=r"adapter .*missing\.gguf does not exist"):
+        EmbeddedConfig(lora=tmp_path / "missing.gguf").lora_path()
+    own = tmp_path / "own.gguf"
+    own.write_bytes(b"GGUF")
+    assert EmbeddedConfig(gguf=own).lora_path() is None  # the shipped adapter fits the packaged model only
+    monkeypatch.setenv(ENV_LORA, str(own))
+    assert EmbeddedConfig().lora_path() == own
+    monkeypatch.delenv(ENV_LORA)
+    default = EmbeddedConfig().lora_path()
+    assert default == (shipped_adapter() if shipped_adapter().is_file() else None)

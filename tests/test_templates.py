@@ -5,8 +5,8 @@ import pytest
 from llmhrc.evaluation.planning import default_skills
 from llmhrc.planner.feasibility import check
 from llmhrc.robot.sim.tasks import TASKS, instance
-from llmhrc.skills.learned import load_skill_declarations
-from llmhrc.skills.templates import SkillCall, expand, paper_plan, paper_skill_calls
+from llmhrc.skills.learned import LearnedSkill, load_skill_declarations
+from llmhrc.skills.templates import SkillCall, by_name_only, expand, paper_plan, paper_skill_calls
 
 PAPER_SKILLS = load_skill_declarations(default_skills())
 
@@ -71,3 +71,36 @@ def test_an_unknown_template_or_wrong_arity_is_a_clear_error():
         expand([SkillCall("put", ("apple",))])
     with pytest.raises(ValueError, match="must differ"):
         expand([SkillCall("put", ("cup1", "cup1"))])
+
+
+WIPE = LearnedSkill("wipe_plate", "wipe the plate with the sponge", "plate", effects=(), grasps=False)
+
+
+def test_a_skill_no_template_covers_is_called_by_its_library_name():
+    from llmhrc.planner.skill_mode import skill_prompt, skill_schema, skills_from_json
+
+    learned = [*PAPER_SKILLS, WIPE]
+    assert by_name_only(learned) == [WIPE]  # the door skills are reached through open()/close()
+    plan = expand([SkillCall("skill", ("wipe_plate",))], learned)
+    assert [str(c) for c in plan.calls()] == [
+        "dmp_publish(wipe_plate)",
+        "gripper_control(open)",
+        "move_to_position(init)",
+    ]
+    assert plan.subtasks[0].description == "wipe the plate with the sponge"
+    schema = skill_schema(["plate", "apple"], skills=["wipe_plate"])
+    option = next(
+        o for o in schema["properties"]["skills"]["items"]["anyOf"] if o["properties"]["template"] == {"const": "skill"}
+    )
+    assert option["properties"]["name"] == {"enum": ["wipe_plate"]}
+    assert skills_from_json({"skills": [{"template": "skill", "name": "wipe_plate"}]}) == [
+        SkillCall("skill", ("wipe_plate",))
+    ]
+    inst = instance("put_stack", 0)
+    assert "  - wipe_plate: wipe the plate with the sponge" in skill_prompt(inst.scene, learned)
+    assert "skill(name)" not in skill_prompt(inst.scene, PAPER_SKILLS)  # nothing to call by name
+
+
+def test_calling_a_skill_the_library_lacks_is_an_error_naming_what_was_taught():
+    with pytest.raises(KeyError, match=r"no taught skill named 'pour_cup' .*taught: wipe_plate"):
+        expand([SkillCall("skill", ("pour_cup",))], [WIPE])

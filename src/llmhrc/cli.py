@@ -327,6 +327,15 @@ def _register_planner() -> None:
 _register_planner()
 
 
+def _register_dmp() -> None:
+    from llmhrc import cli_dmp
+
+    app.add_typer(cli_dmp.dmp_app, name="dmp")
+
+
+_register_dmp()
+
+
 def _progress() -> Progress:
     return Progress(
         TextColumn("{task.description}"),

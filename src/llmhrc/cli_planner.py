@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
 from rich.syntax import Syntax
 from rich.table import Table
+
+if TYPE_CHECKING:
+    from llmhrc.planner.examples import Similarity
 
 console = Console(stderr=True)
 out_console = Console()
@@ -22,13 +25,23 @@ BaseUrl = Annotated[
 Model = Annotated[str | None, typer.Option(help="model name at that server (env LLMHRC_LLM_MODEL)")]
 ApiKey = Annotated[str | None, typer.Option(help="API key (env LLMHRC_LLM_API_KEY)", show_default=False)]
 Gguf = Annotated[Path | None, typer.Option(help="embedded model: your own GGUF file (env LLMHRC_LLM_GGUF)")]
+Lora = Annotated[
+    str | None,
+    typer.Option(help="embedded model: a LoRA adapter GGUF, or 'none' (env LLMHRC_LLM_LORA; default: the shipped one)"),
+]
 Threads = Annotated[int, typer.Option(help="embedded model: CPU threads")]
 Skills = Annotated[
     Path | None,
     typer.Option(help="learned skills the planner may use: a JSON list of declarations, or 'paper' for the "
     "paper's taught skills"),
 ]  # fmt: skip
-Mode = Annotated[str, typer.Option(help="motions: the model writes motion calls; skills: it picks sub-task templates")]
+Mode = Annotated[str, typer.Option(help="skills: the model picks sub-task templates; motions: it writes motion calls")]
+Examples = Annotated[
+    Path | None,
+    typer.Option(help="solved commands for few-shot retrieval (a corpus file); default: the shipped training split"),
+]
+Shots = Annotated[int, typer.Option(help="how many nearest examples to show (0: zero-shot)")]
+SimilarityOpt = Annotated[str, typer.Option(help="how examples are ranked: minilm (sentence embedding) or trigram")]
 GENERIC_SCENE_TASK = "put_stack"  # its scenes hold an apple, a plate, cups and every appliance
 MaxTokens = Annotated[
     int | None,
@@ -36,10 +49,12 @@ MaxTokens = Annotated[
 ]
 
 
-def _backend(base_url: str | None, model: str | None, api_key: str | None, gguf: Path | None, threads: int):
+def _backend(
+    base_url: str | None, model: str | None, api_key: str | None, gguf: Path | None, threads: int, lora: str | None
+):
     from llmhrc.planner.backends import make_backend
 
-    return make_backend(base_url, model, api_key, gguf=gguf, threads=threads)
+    return make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
 
 
 def _skills(path: Path | None):
@@ -52,6 +67,19 @@ def _skills(path: Path | None):
         return list(paper_skills()) if str(path) == "paper" else load_skill_declarations(path)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
+
+
+def _planner(backend, learned, max_tokens, mode, examples, shots, similarity):
+    from llmhrc.planner.examples import retrieval_examples
+    from llmhrc.planner.planner import Planner
+
+    if mode not in ("skills", "motions"):
+        raise typer.BadParameter(f"--mode must be skills or motions, not {mode!r}")
+    try:
+        shown = retrieval_examples(examples, shots, mode, _similarity(similarity))
+    except (FileNotFoundError, ValueError) as e:
+        raise typer.BadParameter(str(e)) from None
+    return Planner(backend, learned, max_tokens=max_tokens, mode=mode, examples=shown)
 
 
 def _fail(e: Exception) -> typer.Exit:
@@ -72,10 +100,14 @@ def plan(
     model: Model = None,
     api_key: ApiKey = None,
     gguf: Gguf = None,
+    lora: Lora = None,
     threads: Threads = 2,
     skills: Skills = None,
     max_tokens: MaxTokens = None,
-    mode: Mode = "motions",
+    mode: Mode = "skills",
+    examples: Examples = None,
+    shots: Shots = 3,
+    similarity: SimilarityOpt = "minilm",
 ) -> None:
     """Plan COMMAND in a simulated scene: sub-tasks, the paper's Pythonic code, the feasibility verdict.
 
@@ -86,7 +118,6 @@ def plan(
     from llmhrc.core.goals import GoalSyntaxError, format_goal, parse_goal
     from llmhrc.planner.ambiguity import Clarification, with_choice
     from llmhrc.planner.code import to_code
-    from llmhrc.planner.planner import Planner
     from llmhrc.planner.schema import plan_to_json
     from llmhrc.robot.sim.tasks import TASKS, instance
     from llmhrc.skills import library_with
@@ -102,8 +133,8 @@ def plan(
         raise typer.BadParameter(str(e)) from None
     learned = _skills(skills)
     try:
-        with _backend(base_url, model, api_key, gguf, threads) as backend:
-            planner = Planner(backend, learned, max_tokens=max_tokens, mode=mode)
+        with _backend(base_url, model, api_key, gguf, threads, lora) as backend:
+            planner = _planner(backend, learned, max_tokens, mode, examples, shots, similarity)
             out = planner.plan(command, inst.scene, the_goal, inst.open_doors)
             if isinstance(out, Clarification) and answer:
                 out = planner.plan(with_choice(command, out, answer), inst.scene, the_goal, inst.open_doors)
@@ -161,20 +192,19 @@ def plan_eval(
     model: Model = None,
     api_key: ApiKey = None,
     gguf: Gguf = None,
+    lora: Lora = None,
     threads: Threads = 2,
     skills: Skills = None,
     max_tokens: MaxTokens = None,
-    mode: Mode = "motions",
-    examples: Annotated[
-        Path | None, typer.Option(help="retrieval-augmented few-shot: a corpus file whose nearest commands are shown")
-    ] = None,
-    shots: Annotated[int, typer.Option(help="how many nearest examples to show")] = 3,
+    mode: Mode = "skills",
+    examples: Examples = None,
+    shots: Shots = 3,
+    similarity: SimilarityOpt = "minilm",
 ) -> None:
     """Plan every command of a set and score executability, feasibility and latency."""
     from llmhrc.cli import _progress
     from llmhrc.core import LlmhrcError
     from llmhrc.evaluation.planning import default_commands, evaluate_case, load_commands, summarise
-    from llmhrc.planner.planner import Planner
 
     path = commands or default_commands()
     try:
@@ -185,13 +215,8 @@ def plan_eval(
     learned = _skills(skills)
     results = []
     try:
-        with _backend(base_url, model, api_key, gguf, threads) as backend, _progress() as bar:
-            planner = Planner(backend, learned, max_tokens=max_tokens, mode=mode)
-            if examples is not None:
-                from llmhrc.evaluation.baseline import RetrievalBaseline
-
-                retrieval = RetrievalBaseline.from_file(examples)
-                planner.examples = lambda cmd: retrieval.examples(cmd, shots, mode)
+        with _backend(base_url, model, api_key, gguf, threads, lora) as backend, _progress() as bar:
+            planner = _planner(backend, learned, max_tokens, mode, examples, shots, similarity)
             job = bar.add_task("planning", total=len(cases))
             for case in cases:
                 results.append(evaluate_case(planner, case))
@@ -225,6 +250,14 @@ def _corpus_dir() -> Path:
     return data_home() / "corpus"
 
 
+def _similarity(name: str) -> Similarity:
+    from llmhrc.planner.examples import SIMILARITIES
+
+    if name not in SIMILARITIES:
+        raise typer.BadParameter(f"--similarity must be one of {', '.join(SIMILARITIES)}, not {name!r}")
+    return name  # type: ignore[return-value]
+
+
 def shipped_heldout() -> Path:
     from importlib import resources
 
@@ -237,7 +270,9 @@ def planner_corpus(
     train: Annotated[int, typer.Option(help="training examples")] = 1500,
     heldout: Annotated[int, typer.Option(help="held-out examples (other phrasings, other scenes)")] = 200,
     seed: Annotated[int, typer.Option(help="generator seed")] = 0,
-    ship: Annotated[bool, typer.Option(help="also write the held-out split into the package (no plans)")] = False,
+    ship: Annotated[
+        bool, typer.Option(help="also write both splits into the package (no plans): the planner's examples")
+    ] = False,
 ) -> None:
     """Generate the command corpus: the paper's task families in many phrasings over random scenes."""
     from llmhrc.cli import _progress
@@ -258,25 +293,29 @@ def planner_corpus(
 
             examples = list(tick(generate(n, held, seed, learned)))
             counts[name] = write(folder / f"{name}.jsonl", iter(examples))
-            if held and ship:
-                write(shipped_heldout(), iter(examples), with_plan=False)
+            if ship:
+                from llmhrc.planner.examples import shipped_examples
+
+                write(shipped_heldout() if held else shipped_examples(), iter(examples), with_plan=False)
     console.print(f"wrote {counts['train']} training and {counts['heldout']} held-out examples to {folder}")
 
 
 @planner_app.command("baseline")
 def planner_baseline(
-    train: Annotated[Path | None, typer.Option(help="training split (default: the corpus folder's)")] = None,
+    train: Annotated[Path | None, typer.Option(help="training split (default: the shipped one)")] = None,
     heldout: Annotated[Path | None, typer.Option(help="held-out split (default: the shipped one)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[Path | None, typer.Option(help="also write the JSON result here")] = None,
+    similarity: Annotated[str, typer.Option(help="nearest command by minilm or trigram cosine")] = "trigram",
 ) -> None:
     """Score the no-LLM baseline (nearest training command's skills + string rules) on the held-out split."""
     from llmhrc.evaluation.baseline import RetrievalBaseline, score_baseline
+    from llmhrc.planner.examples import shipped_examples
 
-    train = train or _corpus_dir() / "train.jsonl"
+    train = train or shipped_examples()
     if not train.is_file():
         raise typer.BadParameter(f"{train} does not exist: run `llmhrc planner corpus` first")
-    doc = score_baseline(RetrievalBaseline.from_file(train), heldout or shipped_heldout())
+    doc = score_baseline(RetrievalBaseline.from_file(train, _similarity(similarity)), heldout or shipped_heldout())
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(doc, indent=1) + "\n")
@@ -288,3 +327,56 @@ def planner_baseline(
         t.add_row(fam, str(s["n"]), f"{s['exact']:.0%}", f"{s['feasibility']:.0%}")
     t.add_row("all", str(doc["n"]), f"{doc['exact']:.0%}", f"{doc['feasibility']:.0%}", style="bold")
     out_console.print(t)
+
+
+@planner_app.command("train")
+def planner_train(
+    train: Annotated[Path | None, typer.Option(help="training split (default: the corpus folder's)")] = None,
+    out: Annotated[Path | None, typer.Option(help="working folder (PEFT adapter, report)")] = None,
+    gguf_out: Annotated[
+        Path | None, typer.Option(help="where the llama.cpp adapter goes (default: the package's shipped adapter)")
+    ] = None,
+    mode: Mode = "skills",
+    shots: Annotated[int, typer.Option(help="nearest examples in each training prompt (0: zero-shot)")] = 3,
+    similarity: Annotated[str, typer.Option(help="how those examples are ranked: minilm or trigram")] = "minilm",
+    steps: Annotated[int, typer.Option(help="optimiser steps")] = 80,
+    batch: Annotated[int, typer.Option(help="examples per step")] = 8,
+    lr: Annotated[float, typer.Option(help="learning rate (AdamW, linear decay)")] = 1e-3,
+    rank: Annotated[int, typer.Option(help="LoRA rank")] = 16,
+    threads: Threads = 2,
+    bf16: Annotated[bool, typer.Option(help="bfloat16 autocast (faster on CPUs with AMX/AVX512-BF16)")] = True,
+    seed: Annotated[int, typer.Option(help="shuffling and initialisation seed")] = 0,
+) -> None:
+    """Fine-tune the embedded SmolLM2 on the corpus (LoRA) and convert the adapter for llama-server.
+
+    Needs the train-planner extra (torch, transformers, peft). Serve the result with
+    `--lora FILE` (env LLMHRC_LLM_LORA); written to the default path, it becomes the
+    embedded default.
+    """
+    from llmhrc.cli import _progress
+    from llmhrc.core import LlmhrcError
+    from llmhrc.planner.backends.embedded import shipped_adapter
+    from llmhrc.planner.training import TrainConfig, export_gguf, train_adapter
+
+    train = train or _corpus_dir() / "train.jsonl"
+    out = out or _corpus_dir().parent / "planner-lora"
+    if mode not in ("skills", "motions"):
+        raise typer.BadParameter(f"--mode must be skills or motions, not {mode!r}")
+    cfg = TrainConfig(mode=mode, shots=shots, similarity=_similarity(similarity), steps=steps, batch=batch, lr=lr,
+                      rank=rank, alpha=2 * rank, seed=seed, threads=threads, bf16=bf16)  # fmt: skip
+    try:
+        with _progress() as bar:
+            job = bar.add_task("LoRA steps", total=steps)
+            report = train_adapter(
+                train,
+                out,
+                cfg,
+                progress=lambda s, n, loss: bar.update(job, completed=s, description=f"loss {loss:.3f}"),
+            )
+        target = export_gguf(out, gguf_out or shipped_adapter())
+    except LlmhrcError as e:
+        raise _fail(e) from None
+    console.print(
+        f"trained {steps} steps on {report['seen']} examples in "
+        f"{report['train_s']:.0f} s (final loss {report['final_loss']:.3f}); adapter: {target}"
+    )

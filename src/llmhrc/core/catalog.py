@@ -155,6 +155,20 @@ KNOB_LIMIT = 1.9
 TABLE_HEIGHT = 0.72
 CLEAN_CLASSES = ("cup", "bottle")  # what "clean the table" puts into the storage box
 
+# how people name each class (the first is the catalog's own word); one table for the
+# planner's grounding, the ambiguity check, the corpus and the no-LLM baseline
+NOUNS: dict[str, tuple[str, ...]] = {
+    "apple": ("apple", "fruit", "red apple"),
+    "cup": ("cup", "mug", "glass"),
+    "bottle": ("bottle",),
+    "plate": ("plate", "dish"),
+    "bowl": ("bowl",),
+    "storage_box": ("storage box", "box", "storage bin", "storage"),
+    "microwave": ("microwave", "microwave oven"),
+    "oven": ("oven", "toaster oven"),
+    "cabinet": ("cabinet", "cupboard"),
+}
+
 
 def kind_of(cls: str) -> Kind:
     """The kind of an object class; raises KeyError for an unknown class."""

@@ -1,6 +1,6 @@
 """The no-LLM baseline, the bar any on-board model must clear: retrieval + string rules.
 
-Take the skill calls of the most similar training command (character-trigram cosine),
+Take the skill calls of the most similar training command (character-trigram or MiniLM cosine),
 keep their shape (which templates, in which order) and fill their arguments with the
 objects the new command names, in the order it names them (labels first, then class
 nouns and synonyms; a destination keeps the neighbour's when the command names none).
@@ -10,99 +10,30 @@ from __future__ import annotations
 
 import json
 import re
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from llmhrc.core import Scene
-from llmhrc.evaluation.corpus import NOUNS
+from llmhrc.core.catalog import NOUNS
+from llmhrc.planner.examples import ExampleBank, Similarity
 from llmhrc.skills.templates import TEMPLATES, SkillCall
-
-_CALL = re.compile(r"^(\w+)\((.*)\)$")
-
-
-def parse_skill_call(text: str) -> SkillCall:
-    m = _CALL.match(text.strip())
-    if not m:
-        raise ValueError(f"not a skill call: {text!r}")
-    return SkillCall(m.group(1), tuple(a.strip() for a in m.group(2).split(",") if a.strip()))
-
-
-def _trigrams(text: str) -> Counter[str]:
-    t = f"  {text.lower()}  "
-    return Counter(t[i : i + 3] for i in range(len(t) - 2))
 
 
 @dataclass
 class RetrievalBaseline:
     """Nearest training example's skills, refilled with the new command's objects."""
 
-    commands: list[str]
-    skills: list[list[SkillCall]]
-    learned: list[bool] | None = None  # the example planned with the paper's taught skills
-    origins: list[tuple[str, int]] | None = None  # (task, seed) of each example's scene
+    bank: ExampleBank
 
     @staticmethod
-    def from_file(path: str | Path) -> RetrievalBaseline:
-        cmds, skills, learned, origins = [], [], [], []
-        for line in Path(path).read_text().splitlines():
-            if line.strip():
-                d = json.loads(line)
-                cmds.append(d["resolved"])
-                skills.append([parse_skill_call(s) for s in d["skills"]])
-                learned.append(bool(d.get("learned")))
-                origins.append((d["task"], int(d["seed"])))
-        return RetrievalBaseline(cmds, skills, learned, origins)
-
-    def __post_init__(self) -> None:
-        vocab: dict[str, int] = {}
-        grams = [_trigrams(c) for c in self.commands]
-        for g in grams:
-            for k in g:
-                vocab.setdefault(k, len(vocab))
-        self._vocab = vocab
-        m = np.zeros((len(grams), len(vocab)), dtype=np.float32)
-        for i, g in enumerate(grams):
-            for k, v in g.items():
-                m[i, vocab[k]] = v
-        self._matrix = m / np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-9)
-
-    def nearest(self, command: str, k: int = 1) -> list[int]:
-        """Indices of the ``k`` training commands most like ``command``, best first."""
-        v = np.zeros(len(self._vocab), dtype=np.float32)
-        for g, n in _trigrams(command).items():
-            if g in self._vocab:
-                v[self._vocab[g]] = n
-        sims = self._matrix @ (v / max(float(np.linalg.norm(v)), 1e-9))
-        return [int(i) for i in np.argsort(-sims, kind="stable")[:k]]
-
-    def examples(self, command: str, k: int = 3, mode: str = "skills") -> list[tuple[str, str]]:
-        """(command, answer) of the ``k`` nearest training commands, for few-shot prompts.
-
-        The answer is in ``mode``'s format: skill calls, or their expansion into motion calls.
-        """
-        from llmhrc.evaluation.planning import paper_skills
-        from llmhrc.planner.schema import plan_to_json
-        from llmhrc.planner.skill_mode import skills_to_json
-        from llmhrc.robot.sim.tasks import instance
-        from llmhrc.skills.templates import expand
-
-        out = []
-        for i in self.nearest(command, k):
-            if mode == "skills":
-                answer = skills_to_json(self.skills[i])
-            else:
-                taught = paper_skills() if self.learned and self.learned[i] else ()
-                scene = instance(*self.origins[i]).scene if self.origins else None
-                answer = plan_to_json(expand(self.skills[i], taught, scene))
-            out.append((self.commands[i], json.dumps(answer, separators=(",", ":"))))
-        return out
+    def from_file(path: str | Path, similarity: Similarity = "trigram") -> RetrievalBaseline:
+        return RetrievalBaseline(ExampleBank.from_file(path, similarity))
 
     def plan(self, command: str, scene: Scene) -> list[SkillCall]:
         """Skill calls for a resolved ``command`` in ``scene``."""
-        shape = self.skills[self.nearest(command)[0]]
+        shape = self.bank.skills[self.bank.nearest(command)[0]]
         named = mentioned(command, scene)
         out: list[SkillCall] = []
         k = 0
@@ -167,7 +98,7 @@ def score_baseline(baseline: RetrievalBaseline, heldout: str | Path) -> dict:
                     "feasibility": sum(r["feasible"] for r in rs) / len(rs)}  # fmt: skip
     n = max(len(rows), 1)
     return {
-        "method": "retrieval (char-trigram cosine) + string rules, no language model",
+        "method": f"retrieval ({baseline.bank.similarity} cosine) + string rules, no language model",
         "n": len(rows),
         "exact": sum(r["exact"] for r in rows) / n,
         "feasibility": sum(r["feasible"] for r in rows) / n,

@@ -18,25 +18,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from llmhrc.core import Scene
+from llmhrc.core.catalog import NOUNS
 from llmhrc.planner.ambiguity import resolve_references
 from llmhrc.planner.feasibility import check
 from llmhrc.planner.schema import plan_to_json
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills.learned import LearnedSkill
 from llmhrc.skills.templates import SkillCall, clean_targets, expand
-
-# how people name each class (the first is the catalog's own word)
-NOUNS: dict[str, tuple[str, ...]] = {
-    "apple": ("apple", "fruit", "red apple"),
-    "cup": ("cup", "mug"),
-    "bottle": ("bottle",),
-    "plate": ("plate", "dish"),
-    "bowl": ("bowl",),
-    "storage_box": ("storage box", "box", "storage bin", "storage"),
-    "microwave": ("microwave", "microwave oven"),
-    "oven": ("oven", "toaster oven"),
-    "cabinet": ("cabinet", "cupboard"),
-}
 
 # phrasing templates per family; {o} object, {d} destination, {a} appliance
 PHRASES: dict[str, tuple[str, ...]] = {

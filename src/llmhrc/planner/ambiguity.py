@@ -11,9 +11,11 @@ import re
 from dataclasses import dataclass
 
 from llmhrc.core import Scene
+from llmhrc.core.catalog import NOUNS
 from llmhrc.planner.prompt import AMBIGUITY_QUESTION
 
-SYNONYMS = {"mug": "cup", "glass": "cup", "fruit": "apple", "dish": "plate", "box": "storage_box"}
+# one-word names of a class ("mug" → cup); phrases like "storage bin" are matched whole by ground_nouns
+SYNONYMS = {w: cls for cls, words in NOUNS.items() for w in words if " " not in w and w != cls}
 ORDINALS = {"first": 1, "second": 2, "third": 3, "fourth": 4, "1st": 1, "2nd": 2, "3rd": 3}
 LEFT = {"left", "leftmost"}
 RIGHT = {"right", "rightmost", "last"}
@@ -66,7 +68,29 @@ def resolve_references(command: str, scene: Scene) -> tuple[str, Clarification |
     out = command
     for start, end, label in sorted(edits, reverse=True):
         out = out[:start] + label + out[end:]
-    return out, None
+    return ground_nouns(out, scene), None
+
+
+def ground_nouns(command: str, scene: Scene) -> str:
+    """Name each object the scene holds once by its label: "the mug" → "the cup", "storage bin" → "storage_box".
+
+    Plurals ("the cups") and classes with several instances are left alone (a label or
+    the ambiguity question decides those); the longest phrase wins ("microwave oven").
+    """
+    phrases = sorted(
+        ((w, o.name) for o in scene.objects if len(scene.of_class(o.cls)) == 1 for w in NOUNS.get(o.cls, ())),
+        key=lambda p: len(p[0]),
+        reverse=True,
+    )
+    taken: list[tuple[int, int, str]] = []
+    for phrase, name in phrases:
+        for m in re.finditer(rf"\b{re.escape(phrase)}\b(?![\w-])", command, flags=re.IGNORECASE):
+            if not any(a < m.end() and m.start() < b for a, b, _ in taken):
+                taken.append((m.start(), m.end(), name))
+    out = command
+    for start, end, name in sorted(taken, reverse=True):
+        out = out[:start] + name + out[end:]
+    return out
 
 
 def with_choice(command: str, clarification: Clarification, choice: str) -> str:

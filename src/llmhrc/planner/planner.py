@@ -24,11 +24,11 @@ from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
 from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
-from llmhrc.planner.skill_mode import skill_prompt, skill_schema, skills_from_json
+from llmhrc.planner.skill_mode import skill_prompt, skill_schema, skills_from_json, skills_to_json
 from llmhrc.planner.validate import PlanRejectedError, validate
 from llmhrc.skills import LearnedSkill, library_with
 from llmhrc.skills.naming import match_skill
-from llmhrc.skills.templates import expand
+from llmhrc.skills.templates import SkillCall, by_name_only, expand
 
 MAX_ANSWER_CHARS = 4000  # of a rejected answer, shown back to the model
 
@@ -112,7 +112,13 @@ class Planner:
         for cmd, answer in self.examples(command) if self.examples else ():
             shots += [{"role": "user", "content": cmd}, {"role": "assistant", "content": answer}]
         if self.mode == "skills":
-            return [{"role": "system", "content": skill_prompt(scene)}, *shots, {"role": "user", "content": command}]
+            # each skill only callable by name comes with a solved example of its own: its description
+            taught: list[Message] = []
+            for s in by_name_only(self.learned):
+                answer = json.dumps(skills_to_json([SkillCall("skill", (s.name,))]), separators=(",", ":"))
+                taught += [{"role": "user", "content": s.description}, {"role": "assistant", "content": answer}]
+            system = skill_prompt(scene, self.learned)
+            return [{"role": "system", "content": system}, *taught, *shots, {"role": "user", "content": command}]
         system = system_prompt(scene, [(s.name, s.description) for s in self.learned], library_with(self.learned))
         return [
             {"role": "system", "content": system + "\n\n" + format_instructions()},
@@ -122,7 +128,7 @@ class Planner:
 
     def schema(self, scene: Scene) -> dict:
         if self.mode == "skills":
-            return skill_schema(scene.names(), self.max_subtasks)
+            return skill_schema(scene.names(), self.max_subtasks, [s.name for s in by_name_only(self.learned)])
         return plan_schema(
             scene.names(), library_with(self.learned), [s.name for s in self.learned], self.max_subtasks, self.max_calls
         )

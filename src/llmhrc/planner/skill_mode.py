@@ -14,20 +14,24 @@ from typing import Any
 
 from llmhrc.core import Scene
 from llmhrc.planner.code import PlanParseError
-from llmhrc.skills.templates import TEMPLATES, SkillCall, arguments_for
+from llmhrc.skills.learned import LearnedSkill
+from llmhrc.skills.templates import TEMPLATES, SkillCall, arguments_for, by_name_only
 
-ARG_NAMES = {"graspable": "object", "destination": "destination", "appliance": "appliance"}
+ARG_NAMES = {"graspable": "object", "destination": "destination", "appliance": "appliance", "skill": "name"}
 
 
-def skill_schema(names: Iterable[str], max_skills: int = 6) -> dict[str, Any]:
-    """JSON schema of ``{"skills": [{"template": …, <argument>: …}]}`` for a scene."""
-    names = list(names)
+def skill_schema(names: Iterable[str], max_skills: int = 6, skills: Iterable[str] = ()) -> dict[str, Any]:
+    """JSON schema of ``{"skills": [{"template": …, <argument>: …}]}`` for a scene (and the taught skills)."""
+    names, skills = list(names), list(skills)
     options = []
     for t in TEMPLATES.values():
         props: dict[str, Any] = {"template": {"const": t.name}}
         for kind in t.params:
-            props[ARG_NAMES[kind]] = {"enum": arguments_for(kind, names)}
-        if all(props[ARG_NAMES[k]]["enum"] for k in t.params):
+            props[ARG_NAMES[kind]] = {"enum": arguments_for(kind, names, skills)}
+        possible = all(props[ARG_NAMES[k]]["enum"] for k in t.params)
+        if t.name == "clean_table":
+            possible = "storage_box" in names  # it puts everything there
+        if possible:
             options.append(
                 {"type": "object", "properties": props, "required": list(props), "additionalProperties": False}
             )
@@ -69,22 +73,26 @@ def skills_to_json(calls: list[SkillCall]) -> dict[str, Any]:
     return {"skills": out}
 
 
-def describe_templates() -> str:
+def describe_templates(learned: Iterable[LearnedSkill] = ()) -> str:
+    learned = by_name_only(learned)
     lines = []
     for t in TEMPLATES.values():
+        if t.name == "skill" and not learned:
+            continue
         args = ", ".join(ARG_NAMES[k] for k in t.params)
         lines.append(f"- {t.name}({args}): {t.description}")
+    lines += [f"  - {s.name}: {s.description}" for s in learned]
     return "\n".join(lines)
 
 
-def skill_prompt(scene: Scene) -> str:
-    """The system prompt of skill mode: the templates, the scene, the answer format."""
+def skill_prompt(scene: Scene, learned: Iterable[LearnedSkill] = ()) -> str:
+    """The system prompt of skill mode: the templates (and taught skills), the scene, the answer format."""
     from llmhrc.planner.prompt import MISSION, describe_scene
 
     return "\n\n".join(
         [
             MISSION.replace("motion functions from the basic library", "sub-task templates below"),
-            "Sub-task templates:\n" + describe_templates(),
+            "Sub-task templates:\n" + describe_templates(learned),
             describe_scene(scene),
             'Answer with JSON only, e.g. for "put the apple on the plate": '
             '{"skills":[{"template":"put","object":"apple","destination":"plate"}]}. '

@@ -104,7 +104,7 @@ class Template:
     """A sub-task template: its arguments' kinds, what it leaves true, and its expansion."""
 
     name: str
-    params: tuple[str, ...]  # argument kinds: "graspable", "destination", "appliance"
+    params: tuple[str, ...]  # argument kinds: "graspable", "destination", "appliance", "skill"
     description: str
     goal: Callable[..., Goal]
     expand: Callable[..., list[SubTask]]
@@ -153,6 +153,31 @@ def _heat(appliance: str) -> Callable[..., list[SubTask]]:
     return expand
 
 
+def _taught(name: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+    skill = _learned_skill(name, learned)
+    # like a taught door skill: let go and step back, unless the skill ends holding its target
+    rest = () if skill.grasps else (_c("gripper_control", "open"), _c("move_to_position", "init"))
+    return [SubTask(skill.description, (_c("dmp_publish", skill.name), *rest))]
+
+
+def by_name_only(learned: Iterable[LearnedSkill]) -> list[LearnedSkill]:
+    """Taught skills no template reaches by itself (``open(oven)`` already uses ``open_oven_handle``)."""
+    out = []
+    for s in learned:
+        action, obj, _ = skill_key(s.name)
+        if not (action in ("open", "close") and kind_of_label(obj) == Kind.APPLIANCE):
+            out.append(s)
+    return out
+
+
+def _learned_skill(name: str, learned: Iterable[LearnedSkill]) -> LearnedSkill:
+    by_name = {s.name: s for s in learned}
+    if name not in by_name:
+        known = ", ".join(by_name) or "none"
+        raise KeyError(f"no taught skill named {name!r} in the library (taught: {known})")
+    return by_name[name]
+
+
 def _heat_goal(appliance: str) -> Callable[..., Goal]:
     return lambda obj: (
         Predicate("inside", (obj, appliance)),
@@ -176,6 +201,8 @@ TEMPLATES: dict[str, Template] = {
         Template("roast", ("graspable",), "roast an object in the oven", _heat_goal("oven"), _heat("oven")),
         # a macro: one put per cup and bottle on the table, so it needs the scene (see ``expand``)
         Template("clean_table", (), "put every cup and bottle into the storage box", lambda: (), lambda learned=(): []),
+        # a taught skill by its library name; its goal is the skill's declared effects (see ``expand``)
+        Template("skill", ("skill",), "run a taught skill by its name", lambda name: (), _taught),
     )
 }  # fmt: skip
 
@@ -205,7 +232,8 @@ def expand(calls: Iterable[SkillCall], learned: Iterable[LearnedSkill] = (), sce
         if len(set(sc.args)) != len(sc.args):
             raise ValueError(f"{sc}: the object and its destination must differ")
         subtasks += t.expand(*sc.args, learned=learned)
-        goal += [p for p in t.goal(*sc.args) if p not in goal]
+        effects = _learned_skill(sc.args[0], learned).effects if sc.name == "skill" else t.goal(*sc.args)
+        goal += [p for p in effects if p not in goal]
     return Plan(tuple(subtasks), tuple(goal))
 
 
@@ -238,8 +266,10 @@ def paper_plan(task_id: str, scene: Scene, learned: Iterable[LearnedSkill] = ())
     return expand(paper_skill_calls(task_id, scene), learned, scene)
 
 
-def arguments_for(kind: str, names: Iterable[str]) -> list[str]:
-    """The scene names a template argument of ``kind`` may take."""
+def arguments_for(kind: str, names: Iterable[str], skills: Iterable[str] = ()) -> list[str]:
+    """The scene names (or, for a ``skill`` argument, the taught skills' names) an argument of ``kind`` may take."""
+    if kind == "skill":
+        return list(skills)
     kinds = {
         "graspable": (Kind.GRASPABLE,),
         "destination": (Kind.GRASPABLE, Kind.CONTAINER, Kind.APPLIANCE),

@@ -1,0 +1,175 @@
+"""Solved example commands and their nearest neighbours, for few-shot prompts and the baseline.
+
+An example bank holds training commands (already grounded: labels, not "the mug") with
+their skill calls. ``nearest`` ranks them by cosine similarity of sentence embeddings
+(all-MiniLM-L6-v2, see ``embedding``) or, with no model at all, of character trigrams.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from llmhrc.core.paths import data_home
+from llmhrc.skills.templates import SkillCall
+
+Similarity = Literal["minilm", "trigram"]
+SIMILARITIES: tuple[str, ...] = ("minilm", "trigram")
+_CALL = re.compile(r"^(\w+)\((.*)\)$")
+
+
+def parse_skill_call(text: str) -> SkillCall:
+    """``"put(cup1, plate)"`` → ``SkillCall("put", ("cup1", "plate"))``."""
+    m = _CALL.match(text.strip())
+    if not m:
+        raise ValueError(f"not a skill call: {text!r}")
+    return SkillCall(m.group(1), tuple(a.strip() for a in m.group(2).split(",") if a.strip()))
+
+
+def shipped_examples() -> Path:
+    """The training split shipped with the package (commands and skill calls, no plans)."""
+    from importlib import resources
+
+    return Path(str(resources.files("llmhrc.planner") / "data" / "corpus_train.jsonl"))
+
+
+def _trigrams(text: str) -> Counter[str]:
+    t = f"  {text.lower()}  "
+    return Counter(t[i : i + 3] for i in range(len(t) - 2))
+
+
+@dataclass
+class ExampleBank:
+    """Training commands with their skill calls; ``nearest`` finds the most similar ones."""
+
+    commands: list[str]
+    skills: list[list[SkillCall]]
+    learned: list[bool] | None = None  # the example planned with the paper's taught skills
+    origins: list[tuple[str, int]] | None = None  # (task, seed) of each example's scene
+    similarity: Similarity = "minilm"
+    _matrix: np.ndarray = field(init=False, repr=False)
+
+    @staticmethod
+    def from_file(path: str | Path, similarity: Similarity = "minilm") -> ExampleBank:
+        """Read a corpus JSON-lines file (``llmhrc planner corpus`` writes them)."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no example file at {path}; make one with `llmhrc planner corpus`")
+        cmds, skills, learned, origins = [], [], [], []
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if not line.strip():
+                continue
+            try:
+                d = json.loads(line)
+                cmds.append(d["resolved"])
+                skills.append([parse_skill_call(s) for s in d["skills"]])
+                learned.append(bool(d.get("learned")))
+                origins.append((d["task"], int(d["seed"])))
+            except (ValueError, KeyError, TypeError) as e:
+                raise ValueError(f"{path}:{n} is not a corpus example ({e}); regenerate it") from e
+        return ExampleBank(cmds, skills, learned, origins, similarity)
+
+    def __post_init__(self) -> None:
+        if self.similarity not in SIMILARITIES:
+            raise ValueError(f"similarity must be one of {', '.join(SIMILARITIES)}, not {self.similarity!r}")
+        if self.similarity == "minilm":
+            self._matrix = _cached_embeddings(self.commands)
+            return
+        vocab: dict[str, int] = {}
+        grams = [_trigrams(c) for c in self.commands]
+        for g in grams:
+            for k in g:
+                vocab.setdefault(k, len(vocab))
+        self._vocab = vocab
+        m = np.zeros((len(grams), len(vocab)), dtype=np.float32)
+        for i, g in enumerate(grams):
+            for k, v in g.items():
+                m[i, vocab[k]] = v
+        self._matrix = m / np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-9)
+
+    def _query(self, command: str) -> np.ndarray:
+        if self.similarity == "minilm":
+            from llmhrc.planner.embedding import default_embedder
+
+            return default_embedder().embed([command])[0]
+        v = np.zeros(len(self._vocab), dtype=np.float32)
+        for g, n in _trigrams(command).items():
+            if g in self._vocab:
+                v[self._vocab[g]] = n
+        return v / max(float(np.linalg.norm(v)), 1e-9)
+
+    def nearest(self, command: str, k: int = 1) -> list[int]:
+        """Indices of the ``k`` training commands most like ``command``, best first."""
+        sims = self._matrix @ self._query(command)
+        return [int(i) for i in np.argsort(-sims, kind="stable")[:k]]
+
+    def examples(self, command: str, k: int = 3, mode: str = "skills") -> list[tuple[str, str]]:
+        """(command, answer) of the ``k`` nearest training commands, for few-shot prompts.
+
+        The answer is in ``mode``'s format: skill calls, or their expansion into motion calls.
+        """
+        from llmhrc.evaluation.planning import paper_skills
+        from llmhrc.planner.schema import plan_to_json
+        from llmhrc.planner.skill_mode import skills_to_json
+        from llmhrc.robot.sim.tasks import instance
+        from llmhrc.skills.templates import expand
+
+        out = []
+        for i in self.nearest(command, k):
+            if mode == "skills":
+                answer = skills_to_json(self.skills[i])
+            else:
+                taught = paper_skills() if self.learned and self.learned[i] else ()
+                scene = instance(*self.origins[i]).scene if self.origins else None
+                answer = plan_to_json(expand(self.skills[i], taught, scene))
+            out.append((self.commands[i], json.dumps(answer, separators=(",", ":"))))
+        return out
+
+
+def _cached_embeddings(commands: list[str]) -> np.ndarray:
+    """MiniLM embeddings of ``commands``, computed once and kept under the data folder."""
+    from llmhrc.planner.embedding import default_embedder
+
+    key = hashlib.sha256("\n".join(commands).encode()).hexdigest()[:16]
+    path = data_home() / "cache" / f"minilm-{key}.npy"
+    if path.is_file():
+        try:
+            m = np.load(path)
+            if m.shape[0] == len(commands):
+                return m
+        except (OSError, ValueError):
+            pass  # a torn cache file: recompute it
+    m = default_embedder().embed(commands)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npy")
+    np.save(tmp, m)
+    tmp.replace(path)
+    return m
+
+
+DEFAULT_MODE = "skills"  # measured best on the held-out split (bench/results/planner_adaptation.json)
+DEFAULT_SHOTS = 3
+
+
+def retrieval_examples(
+    path: str | Path | None = None,
+    shots: int = DEFAULT_SHOTS,
+    mode: str = DEFAULT_MODE,
+    similarity: Similarity = "minilm",
+) -> Callable[[str], list[tuple[str, str]]] | None:
+    """``Planner.examples`` for retrieval-augmented few-shot: the ``shots`` nearest solved commands.
+
+    ``path`` defaults to the training split shipped with the package; ``shots=0`` gives None (zero-shot).
+    """
+    if shots <= 0:
+        return None
+    bank = ExampleBank.from_file(path or shipped_examples(), similarity)
+    return lambda command: bank.examples(command, shots, mode)
