@@ -13,6 +13,7 @@ from llmhrc.robot.sim.tasks import PAPER_TASKS, instance
 from llmhrc.skills.templates import paper_plan
 
 runner = CliRunner()
+MOTIONS = ["--mode", "motions", "--shots", "0"]  # the recorded answers are motion-mode plans
 
 
 def _paper_answer(task_id: str, seed: int = 0) -> str:
@@ -22,7 +23,22 @@ def _paper_answer(task_id: str, seed: int = 0) -> str:
 
 def test_plan_prints_json_with_subtasks_code_and_a_feasible_verdict():
     with RecordedServer([Reply(_paper_answer("warm_up_apple", 2))]) as srv:
-        res = runner.invoke(app, ["plan", "warm up the apple", "--seed", "2", "--json", "--base-url", srv.base_url])
+        res = runner.invoke(
+            app,
+            [
+                "plan",
+                "warm up the apple",
+                "--seed",
+                "2",
+                "--json",
+                "--base-url",
+                srv.base_url,
+                "--mode",
+                "motions",
+                "--shots",
+                "0",
+            ],
+        )
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
     assert doc["executable"] and doc["feasible"], doc["reason"]
@@ -33,28 +49,55 @@ def test_plan_prints_json_with_subtasks_code_and_a_feasible_verdict():
 
 def test_plan_reports_an_infeasible_plan_with_exit_code_1_and_the_reason():
     with RecordedServer([Reply(_paper_answer("open_oven"))]) as srv:
-        res = runner.invoke(app, ["plan", "open the oven", "--json", "--base-url", srv.base_url])
+        res = runner.invoke(app, ["plan", "open the oven", "--json", "--base-url", srv.base_url, *MOTIONS])
     assert res.exit_code == 1
     doc = json.loads(res.stdout)
     assert doc["executable"] and not doc["feasible"] and "hinges at the bottom" in doc["reason"]
 
 
 def test_plan_asks_for_an_ambiguous_object_and_plans_with_the_answer():
-    res = runner.invoke(app, ["plan", "pick up the cup", "--json", "--base-url", "http://127.0.0.1:9/v1"])
+    res = runner.invoke(
+        app,
+        [
+            "plan",
+            "pick up the cup",
+            "--json",
+            "--base-url",
+            "http://127.0.0.1:9/v1",
+            "--mode",
+            "motions",
+            "--shots",
+            "0",
+        ],
+    )
     assert res.exit_code == 1
     assert json.loads(res.stdout)["choices"][:2] == ["cup1", "cup2"]
     answer = json.dumps(
         {"subtasks": [{"description": "pick", "calls": [{"function": "move_to_position", "target": "cup2"}]}]}
     )
     with RecordedServer([Reply(answer)]) as srv:
-        res = runner.invoke(app, ["plan", "pick up the cup", "--answer", "cup2", "--base-url", srv.base_url])
+        res = runner.invoke(
+            app,
+            [
+                "plan",
+                "pick up the cup",
+                "--answer",
+                "cup2",
+                "--base-url",
+                srv.base_url,
+                "--mode",
+                "motions",
+                "--shots",
+                "0",
+            ],
+        )
     assert res.exit_code == 0, res.output
     assert srv.requests[0]["messages"][1]["content"] == "pick up cup2"
 
 
 def test_plan_without_a_valid_answer_exits_2_with_the_reason():
     with RecordedServer([Reply("I cannot do that.")]) as srv:
-        res = runner.invoke(app, ["plan", "open the microwave", "--base-url", srv.base_url])
+        res = runner.invoke(app, ["plan", "open the microwave", "--base-url", srv.base_url, *MOTIONS])
     assert res.exit_code == 2 and "neither JSON" in res.output
 
 
@@ -78,7 +121,21 @@ def test_plan_eval_scores_executability_and_feasibility(tmp_path):
     )
     replies = [Reply(_paper_answer("warm_up_apple", 1)), Reply(_paper_answer("open_oven", 1)), Reply("nonsense")]
     with RecordedServer(replies) as srv:
-        res = runner.invoke(app, ["plan-eval", "--commands", str(commands), "--json", "--base-url", srv.base_url])
+        res = runner.invoke(
+            app,
+            [
+                "plan-eval",
+                "--commands",
+                str(commands),
+                "--json",
+                "--base-url",
+                srv.base_url,
+                "--mode",
+                "motions",
+                "--shots",
+                "0",
+            ],
+        )
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
     assert doc["n"] == 4

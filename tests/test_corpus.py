@@ -5,6 +5,7 @@ import json
 import pytest
 
 from llmhrc.cli_planner import shipped_heldout
+from llmhrc.core.catalog import NOUNS
 from llmhrc.core.goals import parse_goal
 from llmhrc.evaluation.baseline import RetrievalBaseline, mentioned
 from llmhrc.evaluation.corpus import HELDOUT_SEEDS, TRAIN_SEEDS, generate, templates_of, write
@@ -70,15 +71,17 @@ def test_commands_use_synonyms_and_position_words(corpus):
     text = " ".join(r["command"] for r in rows)
     assert "fruit" in text and "mug" in text and "dish" in text
     moved = [r for r in rows if r["command"] != r["resolved"]]
-    assert moved and all(
-        any(w in r["command"] for w in ("left", "right", "middle", "first", "second", "last")) for r in moved
-    )
+    synonyms = [w for words in NOUNS.values() for w in words[1:]]
+    said = ("left", "right", "middle", "first", "second", "last", *synonyms)
+    assert moved and all(any(w in r["command"] for w in said) for r in moved)
+    assert not any(f" {w} " in f" {r['resolved']} " for r in rows for w in ("mug", "fruit", "dish", "storage bin"))
 
 
 def test_the_baseline_reuses_the_nearest_commands_skills_with_this_commands_objects(corpus):
     base = RetrievalBaseline.from_file(corpus / "train.jsonl")
     warm = instance("warm_up_apple", 5).scene
-    assert base.plan("please heat up the fruit in the microwave", warm) == [SkillCall("warm_up", ("apple",))]
+    # the baseline, like the model, reads grounded commands ("the fruit" → "the apple")
+    assert base.plan("please heat up the apple in the microwave", warm) == [SkillCall("warm_up", ("apple",))]
     stack = instance("put_stack", 5).scene
     assert base.plan("put cup2 on top of cup1", stack) == [SkillCall("put", ("cup2", "cup1"))]
 

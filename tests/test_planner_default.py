@@ -1,4 +1,4 @@
-"""The embedded default planner — SmolLM2 + the shipped LoRA adapter + MiniLM-retrieved examples, skill mode.
+"""The embedded default planner — SmolLM2 + the shipped LoRA adapter, skill mode, zero-shot prompts.
 
 These run the real model through llama-server; the commands are from the shipped held-out
 split (phrasings and scenes the adapter never saw in training).
@@ -13,10 +13,10 @@ from llmhrc.evaluation.planning import evaluate_case, load_commands
 from llmhrc.planner.ambiguity import Clarification, with_choice
 from llmhrc.planner.backends import EmbeddedBackend, EmbeddedConfig
 from llmhrc.planner.backends.embedded import shipped_adapter
-from llmhrc.planner.examples import DEFAULT_MODE, retrieval_examples
-from llmhrc.planner.planner import Planner, PlanResult
+from llmhrc.planner.defaults import make_planner
+from llmhrc.planner.planner import PlanResult
 from llmhrc.robot.sim.tasks import instance
-from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.learned import LearnedSkill, load_skill_declarations
 
 HELD_OUT = [
     # a composition with an ordinal ("the right mug" → cup2)
@@ -36,13 +36,14 @@ def backend():
 
 @pytest.fixture(scope="module")
 def planner(backend):
-    return Planner(backend, mode=DEFAULT_MODE, examples=retrieval_examples())
+    return make_planner(backend)
 
 
-def test_the_default_serves_the_shipped_adapter(backend):
+def test_the_default_serves_the_shipped_adapter_with_zero_shot_prompts(backend, planner):
     assert shipped_adapter().is_file() and shipped_adapter().stat().st_size < 50e6
     assert backend.server.lora == shipped_adapter()
     assert backend.model_name.endswith("+ planner-lora.gguf")
+    assert planner.mode == "skills" and planner.examples is None
 
 
 def test_three_held_out_commands_plan_correctly(planner):
@@ -77,7 +78,7 @@ def test_a_skill_registered_in_a_temporary_library_is_used_by_its_exact_name(pla
     taught.write_text(json.dumps([skill]))
     learned = load_skill_declarations(taught)
     inst = instance("open_microwave", 0)
-    with_skill = Planner(planner.backend, learned, mode=DEFAULT_MODE, examples=planner.examples)
+    with_skill = make_planner(planner.backend, learned)
     out = with_skill.plan("please open the microwave", inst.scene, inst.goal, inst.open_doors)
     assert isinstance(out, PlanResult) and out.verdict.feasible, out.verdict.reason
     assert "dmp_publish(open_microwave_handle)" in [str(c) for c in out.plan.calls()]
@@ -86,3 +87,13 @@ def test_a_skill_registered_in_a_temporary_library_is_used_by_its_exact_name(pla
 
 def to_names(out: PlanResult) -> list[str]:
     return [c.name for c in out.plan.calls()]
+
+
+def test_a_skill_only_callable_by_name_is_called_when_the_command_says_its_action(planner):
+    wipe = LearnedSkill("wipe_plate", "wipe the plate with the sponge", "plate")
+    inst = instance("put_stack", 0)
+    with_skill = make_planner(planner.backend, [wipe])
+    out = with_skill.plan("wipe the plate", inst.scene, ())
+    assert isinstance(out, PlanResult) and "dmp_publish(wipe_plate)" in [str(c) for c in out.plan.calls()]
+    other = with_skill.plan("put the apple on the plate", inst.scene, ())
+    assert isinstance(other, PlanResult) and "dmp_publish" not in to_names(other)

@@ -40,7 +40,10 @@ Examples = Annotated[
     Path | None,
     typer.Option(help="solved commands for few-shot retrieval (a corpus file); default: the shipped training split"),
 ]
-Shots = Annotated[int, typer.Option(help="how many nearest examples to show (0: zero-shot)")]
+Shots = Annotated[
+    int | None,
+    typer.Option(help="how many nearest examples to show (0: zero-shot; default 0 with the shipped adapter, else 3)"),
+]
 SimilarityOpt = Annotated[str, typer.Option(help="how examples are ranked: minilm (sentence embedding) or trigram")]
 GENERIC_SCENE_TASK = "put_stack"  # its scenes hold an apple, a plate, cups and every appliance
 MaxTokens = Annotated[
@@ -70,16 +73,13 @@ def _skills(path: Path | None):
 
 
 def _planner(backend, learned, max_tokens, mode, examples, shots, similarity):
-    from llmhrc.planner.examples import retrieval_examples
-    from llmhrc.planner.planner import Planner
+    from llmhrc.planner.defaults import make_planner
 
-    if mode not in ("skills", "motions"):
-        raise typer.BadParameter(f"--mode must be skills or motions, not {mode!r}")
     try:
-        shown = retrieval_examples(examples, shots, mode, _similarity(similarity))
+        return make_planner(backend, learned, mode=mode, shots=shots, examples=examples,
+                            similarity=_similarity(similarity), max_tokens=max_tokens)  # fmt: skip
     except (FileNotFoundError, ValueError) as e:
         raise typer.BadParameter(str(e)) from None
-    return Planner(backend, learned, max_tokens=max_tokens, mode=mode, examples=shown)
 
 
 def _fail(e: Exception) -> typer.Exit:
@@ -106,7 +106,7 @@ def plan(
     max_tokens: MaxTokens = None,
     mode: Mode = "skills",
     examples: Examples = None,
-    shots: Shots = 3,
+    shots: Shots = None,
     similarity: SimilarityOpt = "minilm",
 ) -> None:
     """Plan COMMAND in a simulated scene: sub-tasks, the paper's Pythonic code, the feasibility verdict.
@@ -198,7 +198,7 @@ def plan_eval(
     max_tokens: MaxTokens = None,
     mode: Mode = "skills",
     examples: Examples = None,
-    shots: Shots = 3,
+    shots: Shots = None,
     similarity: SimilarityOpt = "minilm",
 ) -> None:
     """Plan every command of a set and score executability, feasibility and latency."""
@@ -337,7 +337,7 @@ def planner_train(
         Path | None, typer.Option(help="where the llama.cpp adapter goes (default: the package's shipped adapter)")
     ] = None,
     mode: Mode = "skills",
-    shots: Annotated[int, typer.Option(help="nearest examples in each training prompt (0: zero-shot)")] = 3,
+    shots: Annotated[int, typer.Option(help="nearest examples in each training prompt (0: zero-shot)")] = 0,
     similarity: Annotated[str, typer.Option(help="how those examples are ranked: minilm or trigram")] = "minilm",
     steps: Annotated[int, typer.Option(help="optimiser steps")] = 80,
     batch: Annotated[int, typer.Option(help="examples per step")] = 8,

@@ -155,14 +155,10 @@ def _cached_embeddings(commands: list[str]) -> np.ndarray:
     return m
 
 
-DEFAULT_MODE = "skills"  # measured best on the held-out split (bench/results/planner_adaptation.json)
-DEFAULT_SHOTS = 3
-
-
 def retrieval_examples(
     path: str | Path | None = None,
-    shots: int = DEFAULT_SHOTS,
-    mode: str = DEFAULT_MODE,
+    shots: int = 3,
+    mode: str = "skills",
     similarity: Similarity = "minilm",
 ) -> Callable[[str], list[tuple[str, str]]] | None:
     """``Planner.examples`` for retrieval-augmented few-shot: the ``shots`` nearest solved commands.

@@ -11,6 +11,7 @@ that is still invalid raises ``PlanRejectedError`` — the robot does not move.
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
 from llmhrc.planner.skill_mode import skill_prompt, skill_schema, skills_from_json, skills_to_json
 from llmhrc.planner.validate import PlanRejectedError, validate
 from llmhrc.skills import LearnedSkill, library_with
-from llmhrc.skills.naming import match_skill
+from llmhrc.skills.naming import match_skill, skill_key
 from llmhrc.skills.templates import SkillCall, by_name_only, expand
 
 MAX_ANSWER_CHARS = 4000  # of a rejected answer, shown back to the model
@@ -112,9 +113,14 @@ class Planner:
         for cmd, answer in self.examples(command) if self.examples else ():
             shots += [{"role": "user", "content": cmd}, {"role": "assistant", "content": answer}]
         if self.mode == "skills":
-            # each skill only callable by name comes with a solved example of its own: its description
+            # a skill only callable by name comes with a solved example of its own (its description)
+            # when the command says its action ("wipe" for wipe_plate); shown always, it lures the
+            # small model into calling it for everything
             taught: list[Message] = []
+            words = set(re.findall(r"[a-z]+", command.lower()))
             for s in by_name_only(self.learned):
+                if skill_key(s.name)[0] not in words:
+                    continue
                 answer = json.dumps(skills_to_json([SkillCall("skill", (s.name,))]), separators=(",", ":"))
                 taught += [{"role": "user", "content": s.description}, {"role": "assistant", "content": answer}]
             system = skill_prompt(scene, self.learned)

@@ -49,7 +49,7 @@ class TrainConfig:
     """
 
     mode: str = "skills"
-    shots: int = 3
+    shots: int = 0  # the shipped adapter: zero-shot prompts (99% held-out feasible vs 91% with 3 shots)
     similarity: str = "trigram"
     steps: int = 120
     batch: int = 8
