@@ -501,7 +501,7 @@ def test_cli_export_and_import(cli_lib, tmp_path):
     assert _dmp("import", str(tmp_path / "out"), "--replace", library=fresh).exit_code == 0
     (tmp_path / "out" / "broken.json").write_text("{")
     res = _dmp("import", str(tmp_path / "out"), "--replace", library=fresh)
-    assert res.exit_code == 2 and "broken.json" in res.output
+    assert res.exit_code == 2 and "broken.json" in res.output.replace("\n", "")  # rich wraps long paths
     with DMPLibrary.open(cli_lib) as a, DMPLibrary.open(fresh) as b:
         assert a.names() == b.names() == ["close_oven", "open_oven"]
         _same_skill(a.load("open_oven"), b.load("open_oven"))

@@ -79,7 +79,7 @@ def test_a_skill_registered_in_a_temporary_library_is_used_by_its_exact_name(pla
     learned = load_skill_declarations(taught)
     inst = instance("open_microwave", 0)
     with_skill = make_planner(planner.backend, learned)
-    out = with_skill.plan("please open the microwave", inst.scene, inst.goal, inst.open_doors)
+    out = with_skill.plan("open the microwave door", inst.scene, inst.goal, inst.open_doors)
     assert isinstance(out, PlanResult) and out.verdict.feasible, out.verdict.reason
     assert "dmp_publish(open_microwave_handle)" in [str(c) for c in out.plan.calls()]
     assert "base_cycle_move" not in to_names(out)  # the taught skill replaced the basic sequence

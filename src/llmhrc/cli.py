@@ -85,20 +85,29 @@ def sim_run_sequence(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object on stdout")] = False,
     video: Annotated[Path | None, typer.Option(help="write the head camera of the first seed (MP4 or GIF)")] = None,
     weld_fallback: Annotated[bool, typer.Option(help="hold grasped things by a weld instead of friction")] = False,
+    library: Annotated[
+        Path | None,
+        typer.Option("--library", help="use the skills taught into this DMP library (`llmhrc teach`); default: none"),
+    ] = None,
 ) -> None:
-    """Run the paper's own motion sequence for TASK on true object poses, over SEEDS scenes."""
+    """Run the paper's own motion sequence for TASK on true object poses, over SEEDS scenes.
+
+    With --library, steps the library has taught skills for run them (dmp_publish) instead of the
+    basic motion functions (which cannot open the oven or the cabinet).
+    """
     from llmhrc.robot.sim.robot import SimConfig
     from llmhrc.runtime.reference import run_reference_trial
 
     _check_task(task)
     config = SimConfig(weld_fallback=weld_fallback)
+    skills = _library_skills(library) if library is not None else None
     results = []
     frames: list = []
     with _progress() as progress:
         bar = progress.add_task(f"{task}", total=seeds)
         for seed in range(start, start + seeds):
             on_frame = (lambda f: frames.append(f.rgb)) if video is not None and seed == start else None
-            results.append(run_reference_trial(task, seed, config=config, on_frame=on_frame))
+            results.append(run_reference_trial(task, seed, config=config, on_frame=on_frame, skills=skills))
             progress.advance(bar)
     if video is not None:
         from llmhrc import media
@@ -110,6 +119,8 @@ def sim_run_sequence(
         "trials": len(results),
         "successes": successes,
         "success_rate": successes / len(results),
+        "library": str(library) if library is not None else None,
+        "skills": sorted(skills) if skills else [],
         "failures": [
             {"seed": r.seed, "reason": r.reason, "failed_call": r.failed_call, "failure": r.failure}
             for r in results
@@ -132,6 +143,63 @@ def sim_run_sequence(
         )
     Console().print(t)
     Console().print(f"{task}: {successes}/{len(results)} succeeded ({100 * successes / len(results):.0f}%)")
+
+
+def _library_skills(path: Path) -> dict:
+    """Every skill of the DMP library at ``path``, or a clear error."""
+    from llmhrc.runtime.reference import library_skills
+    from llmhrc.skills.dmp_library import DMPLibrary, DMPLibraryError
+
+    if not path.is_file():
+        raise typer.BadParameter(f"no DMP library at {path}: teach skills into it first (`llmhrc teach open_oven`)")
+    try:
+        with DMPLibrary.open(path) as lib:
+            return library_skills(lib)
+    except DMPLibraryError as e:
+        raise typer.BadParameter(str(e)) from None
+
+
+@app.command()
+def teach(
+    task: Annotated[str, typer.Argument(help="the sub-task to teach: open_oven, open_cabinet or close_oven")],
+    demonstrator: Annotated[
+        str, typer.Option(help="scripted (a simulated person) or keyboard (you, in this terminal)")
+    ] = "scripted",
+    seed: Annotated[int, typer.Option(help="scene seed to teach in")] = 0,
+    library: Annotated[
+        Path | None,
+        typer.Option("--library", help="DMP library file (default: LLMHRC_DMP_LIBRARY, or LLMHRC_HOME's)"),
+    ] = None,
+    force: Annotated[bool, typer.Option(help="teach even if the sub-task already succeeds")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print the report as one JSON object on stdout")] = False,
+) -> None:
+    """Teach TASK by teleoperation: try it, demonstrate it, learn DMPs, save them in the DMP library, resume."""
+    from llmhrc.runtime.teach import DEMONSTRATORS, TEACH_TASKS
+    from llmhrc.runtime.teach import teach as run_teach
+    from llmhrc.skills.dmp_library import DMPLibrary, DMPLibraryError
+    from llmhrc.teleop.recorder import DemonstrationError
+
+    if task not in TEACH_TASKS:
+        raise typer.BadParameter(f"cannot teach {task!r}; choose one of: {', '.join(TEACH_TASKS)}")
+    if demonstrator not in DEMONSTRATORS:
+        raise typer.BadParameter(f"unknown demonstrator {demonstrator!r}; choose one of: {', '.join(DEMONSTRATORS)}")
+    try:
+        with DMPLibrary.open(library) as lib:
+            report = run_teach(
+                task, seed, lib, demonstrator=demonstrator, force=force, on_event=lambda m: console.print(m)
+            )
+    except (DemonstrationError, DMPLibraryError) as e:
+        console.print(f"[red]not taught[/]: {e}")
+        raise typer.Exit(1) from None
+    if as_json:
+        sys.stdout.write(json.dumps(report.to_dict()) + "\n")
+    else:
+        for edit in report.edits:
+            console.print(f"  {edit}")
+        verdict = "[green]done[/]" if report.success else f"[red]not done[/]: {report.reason}"
+        console.print(f"{task} on scene {seed}: {verdict}; skills: {', '.join(report.skills) or 'none taught'}")
+    if not report.success:
+        raise typer.Exit(1)
 
 
 perception_app = typer.Typer(

@@ -32,6 +32,22 @@ class CameraFrame:
     instances: dict[int, tuple[str, str]] | None = None
 
 
+class PoseTrajectoryLike(Protocol):
+    """A timed end-effector path, as ``llmhrc.dmp.PoseTrajectory`` holds one (world frame)."""
+
+    @property
+    def times(self) -> np.ndarray: ...  # (n,) seconds, increasing
+
+    @property
+    def positions(self) -> np.ndarray: ...  # (n, 3) metres
+
+    @property
+    def quaternions(self) -> np.ndarray: ...  # (n, 4) unit quaternions (w, x, y, z)
+
+    @property
+    def gripper(self) -> np.ndarray | None: ...  # (n,) gripper widths in metres, or None
+
+
 @runtime_checkable
 class Robot(Protocol):
     """The basic motion library as a robot backend implements it.
@@ -52,6 +68,11 @@ class Robot(Protocol):
     def rotate_waist(self, degree: float) -> MotionResult: ...
 
     def look_at(self, target: Pose | str | tuple[float, float, float], scene: Scene | None = None) -> MotionResult: ...
+
+    def follow(self, trajectory: PoseTrajectoryLike, target: str | None = None) -> MotionResult:
+        """Follow a timed end-effector path (what ``dmp_publish`` plays); refused before moving when it
+        leaves the workspace, is out of reach or would collide. ``target``: the object it manipulates."""
+        ...
 
     def end_effector_pose(self) -> Pose: ...
 

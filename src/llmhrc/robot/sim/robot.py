@@ -11,13 +11,14 @@ import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
 from llmhrc.core.catalog import APPLIANCES, HANDLE_DEPTH, TABLE_HEIGHT, Kind, kind_of
 from llmhrc.core.geometry import axis_angle, mat_to_quat, rot_z, rotation_angle
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
-from llmhrc.robot.base import CameraFrame
+from llmhrc.robot.base import CameraFrame, PoseTrajectoryLike
 from llmhrc.robot.sim import hsr_model, kitchen
 from llmhrc.robot.sim.camera import HeadCamera
 from llmhrc.robot.sim.ik import WholeBodyIK
@@ -28,6 +29,13 @@ CONTROL_DT = 0.01  # servo set-points are updated at 100 Hz
 STEPS_PER_TICK = 5  # of the 2 ms physics step
 WORKSPACE = ((-3.0, 3.0), (-3.0, 3.0), (0.05, 1.45))  # grasp-site limits, metres
 MAX_MOTION_S = 60.0  # simulated seconds one motion may take before it is refused as a timeout
+SERVO_BASE_COST = 0.02  # teleoperation: the whole-body IK moves the base readily
+SERVO_IK_ITERS = 10  # IK iterations per teleoperation step (the target is at most a step away)
+SERVO_POSTURE_SCALE = 0.02  # the arm's posture weight while teleoperated, relative to planned motions
+FOLLOW_BASE_COST = 0.02
+FOLLOW_START_TOLERANCE = 0.05  # a trajectory must start this close to the hand, metres
+COLLISION_DEPTH = 0.003  # penetration that counts as a collision in follow's check, metres
+GRIPPER_EVENT_STEP = 0.01  # a commanded gripper width this far from the current command is a gripper event
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,43 @@ class SimConfig:
     speed: float = 0.7
     weld_fallback: bool = False
     render_hz: float = 10.0
+
+
+@dataclass(frozen=True)
+class ServoStep:
+    """What one teleoperation step (``SimHSR.servo``) reached.
+
+    Attributes:
+        pose: the grasp-site pose of the new joint targets.
+        converged: the IK reached the commanded pose (False: out of reach or clipped).
+        limited: a joint velocity limit shortened the step.
+        clipped: the commanded pose lay outside the workspace and was clipped to it.
+    """
+
+    pose: Pose
+    converged: bool
+    limited: bool
+    clipped: bool
+
+
+@dataclass(frozen=True)
+class SimSnapshot:
+    """The simulation state ``SimHSR.snapshot`` saves (physics, run-time model changes, what is held)."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    ctrl: np.ndarray
+    time: float
+    qacc_warmstart: np.ndarray
+    eq_active: np.ndarray
+    eq_data: np.ndarray
+    forcerange: np.ndarray
+    jnt_range: np.ndarray
+    jnt_stiffness: np.ndarray
+    qpos_spring: np.ndarray
+    latches: dict[str, tuple[bool, bool]]
+    held: tuple[object, object, object]
 
 
 class SimHSR:
@@ -67,6 +112,7 @@ class SimHSR:
         self._render_every = max(1, round(1.0 / (self.config.render_hz * CONTROL_DT)))
         self._tick = 0
         self.gaze: np.ndarray | None = None  # world point the head keeps looking at while moving
+        self._scratch: mujoco.MjData | None = None  # for follow's collision check
         self.settle(0.3)
 
     # ------------------------------------------------------------------ state
@@ -96,6 +142,14 @@ class SimHSR:
 
     def gripper_width(self) -> float:
         return 2.0 * self.world.joint("hand_l_finger")
+
+    def commanded_pose(self) -> Pose:
+        """The grasp-site pose the joint servos are driving to (the measured one lags it a little)."""
+        return self.ik.forward(self.world.data.ctrl[self.world.ik_act])
+
+    def gripper_target(self) -> float:
+        """The finger gap the gripper servo is commanded to (0 while closing on something)."""
+        return 2.0 * float(self.world.data.ctrl[self.world.act["gripper"]])
 
     @property
     def camera(self) -> HeadCamera:
@@ -293,6 +347,255 @@ class SimHSR:
         cur = self.end_effector_pose()
         a = self._approach(cur)
         return [Pose.from_matrix(cur.p - a * back + np.array([0, 0, up]), cur.rotation)]
+
+    # ------------------------------------------------------------------ teleoperation and trajectories
+
+    def servo(self, pose: Pose, duration: float, *, base_cost: float = SERVO_BASE_COST) -> ServoStep:
+        """One teleoperation step: move the grasp site towards ``pose`` for ``duration`` seconds.
+
+        The pose is clipped to the workspace, solved by the whole-body IK from the current joint
+        targets (joint limits hold there) and the step is shortened to the joint velocity limits,
+        so a pose too far away or out of reach is approached, never jumped to. The returned
+        ``ServoStep.pose`` is what the new joint targets reach: re-anchor the command to it.
+        """
+        if not (np.isfinite(duration) and 0.0 < duration <= 1.0):
+            raise InvalidArgumentError(f"servo: step duration {duration} s must be in (0, 1]")
+        lo, hi = np.array([w[0] for w in WORKSPACE]), np.array([w[1] for w in WORKSPACE])
+        p = np.clip(pose.p, lo, hi)
+        clipped = bool(np.any(p != pose.p))
+        target = Pose.from_matrix(p, pose.rotation)
+        saved = self.ik.posture.cost.copy()
+        self.ik.posture.cost[:3] = [base_cost, base_cost, base_cost * 0.5]
+        # the smallest joint motion that moves the hand: a pull towards the IK's home posture would
+        # reconfigure the arm, and the velocity-limited step of that leaves the commanded pose
+        self.ik.posture.cost[3:] *= SERVO_POSTURE_SCALE
+        q_cmd = self.world.data.ctrl[self.world.ik_act].copy()
+        try:
+            sol = self.ik.solve(target, q_cmd, max_iters=SERVO_IK_ITERS)
+        finally:
+            self.ik.posture.cost[:] = saved
+        dq = sol.q - q_cmd
+        vmax = self._vmax(None) * duration
+        scale = float(np.max(np.abs(dq) / vmax))
+        if scale > 1.0:
+            dq /= scale
+        n = max(1, round(duration / CONTROL_DT))
+        for k in range(1, n + 1):
+            self._set_arm_targets(q_cmd + dq * (k / n))
+            self._advance()
+        return ServoStep(self.ik.forward(q_cmd + dq), sol.converged(0.01, 0.1) and not clipped, scale > 1.0, clipped)
+
+    def set_gripper(self, command: str | float) -> None:
+        """Start opening or closing the gripper without waiting (for teleoperation).
+
+        ``gripper_control`` is the blocking call that waits for the fingers and reports a grasp.
+        """
+        if isinstance(command, str) and command not in GRIPPER_COMMANDS:
+            raise InvalidArgumentError(f"set_gripper({command!r}): use one of {', '.join(GRIPPER_COMMANDS)} or a width")
+        w = self.world
+        act = w.act["gripper"]
+        force = 8.0 if command == "close_low" else 25.0
+        w.model.actuator_forcerange[act] = (-force, force)
+        if command == "open":
+            self._set_weld(None)
+            self._release_tracking()
+            self._grasp_candidate = None
+            w.data.ctrl[act] = hsr_model.FINGER_MAX
+        elif isinstance(command, str):
+            w.data.ctrl[act] = 0.0
+        else:
+            w.data.ctrl[act] = float(np.clip(command, 0.0, GRIPPER_MAX_WIDTH)) / 2.0
+
+    def _vmax(self, speed: float | None) -> np.ndarray:
+        speed = speed or self.config.speed
+        return np.array([hsr_model.JOINTS[n].velocity for n in hsr_model.IK_JOINTS]) * speed
+
+    def follow(
+        self, trajectory: PoseTrajectoryLike, target: str | None = None, *, base_cost: float = FOLLOW_BASE_COST
+    ) -> MotionResult:
+        """Follow a grasp-site trajectory: times (n,), positions (n, 3), quaternions (n, 4) w-x-y-z, gripper (n,).
+
+        Refused before anything moves when a pose is outside the workspace, has no joint solution,
+        or would put the robot into the scene (a kinematic collision check along the joint path).
+        ``target`` names what the motion manipulates (e.g. ``oven_handle``): its moving parts may be
+        touched. Gripper widths are commanded widths (0: grasp, ``GRIPPER_MAX_WIDTH``: open), played as
+        ``gripper_control`` calls where they change; timing follows ``times``, slowed where the joint
+        velocity limits need it.
+        """
+        try:
+            times, pos, quat, grip = _trajectory_arrays(trajectory)
+        except ValueError as e:
+            return MotionResult.failed(Failure.UNREACHABLE, f"follow: {e}")
+        if float(times[-1] - times[0]) > MAX_MOTION_S:
+            return MotionResult.failed(
+                Failure.TIMEOUT, f"follow: the trajectory lasts over {MAX_MOTION_S:.0f} s; nothing moved"
+            )
+        cur = self.end_effector_pose()
+        gap = float(np.linalg.norm(pos[0] - cur.p))
+        if gap > FOLLOW_START_TOLERANCE:
+            return MotionResult.failed(
+                Failure.UNREACHABLE,
+                f"follow: the trajectory starts {gap * 1000:.0f} mm from the hand; "
+                "roll it out from end_effector_pose() (nothing moved)",
+            )
+        for i, p in enumerate(pos):
+            for axis, (lo, hi) in enumerate(WORKSPACE):
+                if not lo <= p[axis] <= hi:
+                    return MotionResult.failed(
+                        Failure.UNREACHABLE,
+                        f"follow: the pose at t={times[i]:.2f} s, {np.round(p, 3).tolist()}, is outside the workspace "
+                        f"({'xyz'[axis]} must be {lo:g} to {hi:g} m); nothing moved",
+                    )
+        self.ik.posture.cost[:3] = [base_cost, base_cost, base_cost * 0.5]
+        q = self.world.data.ctrl[self.world.ik_act].copy()
+        path: list[np.ndarray] = []
+        for i in range(len(times)):
+            goal = Pose(tuple(pos[i]), tuple(quat[i]))  # type: ignore[arg-type]
+            sol = self.ik.solve(goal, q)
+            if not sol.converged():
+                sol = self.ik.solve(goal, sol.q, max_iters=120)
+            if not sol.converged(0.008, 0.08):
+                return MotionResult.failed(
+                    Failure.UNREACHABLE,
+                    f"follow: no joint solution reaches the pose at t={times[i]:.2f} s, {np.round(pos[i], 3).tolist()} "
+                    f"(off by {sol.position_error * 1000:.0f} mm, {np.degrees(sol.orientation_error):.0f} deg); "
+                    "nothing moved",
+                )
+            q = sol.q
+            path.append(q)
+        allowed = self._movable_parts(target)
+        if self._held_body is not None:
+            allowed.add(self._held_body)
+        hit = self._path_collision(path, allowed)
+        if hit is not None:
+            i, names = hit
+            return MotionResult.failed(
+                Failure.COLLISION,
+                f"follow: at t={times[i]:.2f} s the robot's {', '.join(names)}; nothing moved",
+            )
+        events = _gripper_events(grip, self.gripper_target())
+        self.gaze = pos[-1]
+        t0 = self.time
+        vmax = self._vmax(None)
+        q_prev = self.world.data.ctrl[self.world.ik_act].copy()
+        for i, q_next in enumerate(path):
+            if i in events:
+                res = self.gripper_control(events[i])
+                if not res.ok:
+                    why = f"follow: at t={times[i]:.2f} s: {res.detail}"
+                    return MotionResult.failed(res.failure or Failure.GRASP_MISSED, why, self.time - t0)
+            dt = float(times[i] - times[i - 1]) if i else 0.0
+            dur = max(dt, float(np.max(np.abs(q_next - q_prev) / vmax)))
+            n = int(np.ceil(dur / CONTROL_DT - 1e-6))
+            if n == 0:
+                self._set_arm_targets(q_next)
+            for k in range(1, n + 1):
+                if self.stop_event.is_set():
+                    self._hold_still()
+                    return MotionResult.failed(Failure.STOPPED, "stopped on request", self.time - t0)
+                self._set_arm_targets(q_prev + (q_next - q_prev) * (k / n))
+                self._advance()
+            q_prev = q_next
+        self.settle(0.25)
+        err = float(np.linalg.norm(self.end_effector_pose().p - pos[-1]))
+        if err > 0.03:
+            hits = self.world.robot_contacts({self._held_body} if self._held_body is not None else set())
+            why = f"blocked by {', '.join(hits)}" if hits else "could not keep up"
+            return MotionResult.failed(
+                Failure.COLLISION if hits else Failure.TIMEOUT,
+                f"follow: {why} ({err * 1000:.0f} mm short of the end)",
+                self.time - t0,
+            )
+        return MotionResult.success(f"followed {len(times)} poses", self.time - t0)
+
+    def _movable_parts(self, target: str | None) -> set[int]:
+        """Body ids of the parts a motion aimed at ``target`` may push: an appliance's door and knob."""
+        if not target:
+            return set()
+        base = target.removesuffix("_handle").removesuffix("_knob")
+        m = self.world.model
+        out = set()
+        for name in (f"{base}_door", f"{base}_knob", base if base in self.world.spec.objects else ""):
+            if name and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) >= 0:
+                out.add(m.body(name).id)
+        return out
+
+    def _path_collision(self, path: Sequence[np.ndarray], allowed: set[int]) -> tuple[int, list[str]] | None:
+        """First joint waypoint (index, "robot part would hit body" texts) where the robot penetrates the scene.
+
+        Kinematic only, on a scratch copy of the state; contacts the robot already has are ignored, and
+        so are the fingers' (force-limited, they stop on what they touch; their opening changes on the way).
+        """
+        w = self.world
+        m = w.model
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(m)
+        d = self._scratch
+        d.qpos[:] = w.data.qpos
+        torso = w.qadr["torso_lift"]
+
+        def hits() -> set[tuple[int, int]]:
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            out = set()
+            for c in d.contact[: d.ncon]:
+                if c.dist > -COLLISION_DEPTH:
+                    continue
+                b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+                for g, b, ob in ((c.geom1, b1, b2), (c.geom2, b2, b1)):
+                    mine = b in w.robot_bodies and g not in w.finger_geoms
+                    if mine and ob not in w.robot_bodies and ob != 0 and ob not in allowed:
+                        out.add((int(g), ob))
+            return out
+
+        already = hits()
+        for i, q in enumerate(path):
+            d.qpos[w.ik_qadr] = q
+            d.qpos[torso] = 0.5 * q[3]
+            new = hits() - already
+            if new:
+                parts = {f"{m.body(int(m.geom_bodyid[g])).name} would hit {m.body(ob).name}" for g, ob in new}
+                return i, sorted(parts)
+        return None
+
+    def snapshot(self) -> SimSnapshot:
+        """The whole simulation state, to go back to with ``restore`` (e.g. to retry a step)."""
+        w = self.world
+        m, d = w.model, w.data
+        return SimSnapshot(
+            qpos=d.qpos.copy(),
+            qvel=d.qvel.copy(),
+            act=d.act.copy(),
+            ctrl=d.ctrl.copy(),
+            time=float(d.time),
+            qacc_warmstart=d.qacc_warmstart.copy(),
+            eq_active=d.eq_active.copy(),
+            eq_data=m.eq_data.copy(),
+            forcerange=m.actuator_forcerange.copy(),
+            jnt_range=m.jnt_range.copy(),
+            jnt_stiffness=m.jnt_stiffness.copy(),
+            qpos_spring=m.qpos_spring.copy(),
+            latches={k: (v.latched, v.popped) for k, v in w.latches.items()},
+            held=(self.held, self._held_body, self._grasp_candidate),
+        )
+
+    def restore(self, snap: SimSnapshot) -> None:
+        """Put the simulation back to a ``snapshot``."""
+        w = self.world
+        m, d = w.model, w.data
+        d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = snap.qpos, snap.qvel, snap.act, snap.ctrl
+        d.time = snap.time
+        d.qacc_warmstart[:] = snap.qacc_warmstart
+        d.eq_active[:] = snap.eq_active
+        m.eq_data[:] = snap.eq_data
+        m.actuator_forcerange[:] = snap.forcerange
+        m.jnt_range[:] = snap.jnt_range
+        m.jnt_stiffness[:] = snap.jnt_stiffness
+        m.qpos_spring[:] = snap.qpos_spring
+        for k, (latched, popped) in snap.latches.items():
+            w.latches[k].latched, w.latches[k].popped = latched, popped
+        self.held, self._held_body, self._grasp_candidate = snap.held
+        mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------------ the basic library
 
@@ -619,3 +922,54 @@ def _interpolate(a: Pose, b: Pose, s: float) -> Pose:
         _, v = np.linalg.eigh(r_rel + r_rel.T)
         axis = v[:, -1]
     return Pose.from_matrix(p, a.rotation @ axis_angle(axis, ang * s))
+
+
+def _trajectory_arrays(traj: PoseTrajectoryLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Checked arrays of a trajectory; ValueError saying what is wrong."""
+    t = np.asarray(traj.times, dtype=float).reshape(-1)
+    n = len(t)
+    pos = np.asarray(traj.positions, dtype=float)
+    quat = np.asarray(traj.quaternions, dtype=float)
+    if n < 2 or pos.shape != (n, 3) or quat.shape != (n, 4):
+        raise ValueError(
+            f"a trajectory needs n >= 2 times, (n, 3) positions and (n, 4) quaternions; "
+            f"got {n}, {pos.shape}, {quat.shape}"
+        )
+    grip = None if traj.gripper is None else np.asarray(traj.gripper, dtype=float).reshape(-1)
+    if grip is not None and grip.shape != (n,):
+        raise ValueError(f"gripper widths must be (n,) = ({n},); got {grip.shape}")
+    arrays = [t, pos, quat] + ([grip] if grip is not None else [])
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        raise ValueError("the trajectory holds NaN or infinite values")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("trajectory times must increase")
+    norm = np.linalg.norm(quat, axis=1, keepdims=True)
+    if np.any(norm < 1e-6):
+        raise ValueError("a quaternion of the trajectory is zero")
+    return t, pos, quat / norm, grip
+
+
+def _gripper_events(grip: np.ndarray | None, current: float) -> dict[int, str | float]:
+    """Sample index → gripper command where the commanded widths move away from the current command."""
+    if grip is None:
+        return {}
+    events: dict[int, str | float] = {}
+    level = current
+    n = len(grip)
+    i = 0
+    while i < n:
+        if abs(grip[i] - level) <= GRIPPER_EVENT_STEP:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and abs(grip[j + 1] - grip[j]) > 5e-4:  # a smooth signal: where it settles
+            j += 1
+        level = float(grip[j])
+        if level <= 0.002:
+            events[i] = "close"
+        elif level >= GRIPPER_MAX_WIDTH - 0.002:
+            events[i] = "open"
+        else:
+            events[i] = level
+        i = j + 1
+    return events
