@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 from typer.testing import CliRunner
 
 from llmhrc.cli import app
@@ -178,3 +179,32 @@ def test_the_shipped_sets_goals_are_reachable_by_the_papers_own_plans():
     for case, r in zip(cases, results):
         assert r.executable, r.reason
         assert r.feasible is not TASKS[case.task].needs_hrc, (case.command, r.reason)
+
+
+def test_plan_uses_the_taught_skills_of_a_dmp_library_by_their_exact_names(tmp_path):
+    from llmhrc.core import Pose
+    from llmhrc.core.goals import parse_goal
+    from llmhrc.dmp import CartesianDMP, PoseTrajectory
+    from llmhrc.skills.dmp_library import DMPLibrary, StoredSkill
+
+    t = np.linspace(0.0, 1.0, 60)
+    pos = np.stack([0.5 + 0.2 * t, 0.0 * t, 0.8 - 0.1 * t], axis=1)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (60, 1))
+    demo = PoseTrajectory(t, pos, quat, np.full(60, 0.02))
+    dmp = CartesianDMP().fit(t, pos, quat, demo.gripper)
+    frame = Pose((1.4, 0.3, 0.45), (1.0, 0.0, 0.0, 0.0))
+    names = {"open_oven_handle": ((), True), "open_oven_handle_ex": (parse_goal("door_open(oven)"), False)}
+    with DMPLibrary.open(tmp_path / "kitchen.sqlite") as lib:
+        for name, (effects, grasps) in names.items():
+            lib.save(StoredSkill(name=name, description=f"taught {name}", target="oven_handle", dmp=dmp, demo=demo,
+                                 frame=frame, effects=effects, grasps=grasps, subtask="open the oven"))  # fmt: skip
+    answer = json.dumps({"skills": [{"template": "open", "appliance": "oven"}]})
+    with RecordedServer([Reply(answer)]) as srv:
+        res = runner.invoke(app, ["plan", "open the oven", "--json", "--base-url", srv.base_url, "--shots", "0",
+                                  "--library", str(tmp_path / "kitchen.sqlite")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["feasible"] and "dmp_publish(open_oven_handle)" in doc["code"]
+    assert "dmp_publish(open_oven_handle_ex)" in doc["code"]
+    missing = runner.invoke(app, ["plan", "open the oven", "--library", str(tmp_path / "none.sqlite")])
+    assert missing.exit_code == 2 and "teach a skill first" in missing.output

@@ -35,6 +35,12 @@ Skills = Annotated[
     typer.Option(help="learned skills the planner may use: a JSON list of declarations, or 'paper' for the "
     "paper's taught skills"),
 ]  # fmt: skip
+LibraryOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--library", help="a DMP library (SQLite, `llmhrc teach` writes it) whose taught skills the planner uses"
+    ),
+]
 Mode = Annotated[str, typer.Option(help="skills: the model picks sub-task templates; motions: it writes motion calls")]
 Examples = Annotated[
     Path | None,
@@ -60,16 +66,26 @@ def _backend(
     return make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
 
 
-def _skills(path: Path | None):
+def _skills(path: Path | None, library: Path | None = None):
+    from llmhrc.core import LlmhrcError
     from llmhrc.evaluation.planning import paper_skills
     from llmhrc.skills.learned import load_skill_declarations
 
-    if path is None:
-        return []
+    out = []
     try:
-        return list(paper_skills()) if str(path) == "paper" else load_skill_declarations(path)
-    except ValueError as e:
+        if path is not None:
+            out = list(paper_skills()) if str(path) == "paper" else load_skill_declarations(path)
+        if library is not None:
+            from llmhrc.skills.dmp_library import DMPLibrary
+
+            if not library.is_file():
+                raise ValueError(f"no DMP library at {library}: teach a skill first (`llmhrc teach`)")
+            with DMPLibrary.open(library) as lib:
+                taught = lib.learned()
+            out = [s for s in out if s.name not in {t.name for t in taught}] + taught
+    except (ValueError, LlmhrcError) as e:
         raise typer.BadParameter(str(e)) from None
+    return out
 
 
 def _planner(backend, learned, max_tokens, mode, examples, shots, similarity):
@@ -103,6 +119,7 @@ def plan(
     lora: Lora = None,
     threads: Threads = 2,
     skills: Skills = None,
+    library: LibraryOpt = None,
     max_tokens: MaxTokens = None,
     mode: Mode = "skills",
     examples: Examples = None,
@@ -131,7 +148,7 @@ def plan(
         the_goal = parse_goal(goal) if goal else (inst.goal if task or matched else ())
     except GoalSyntaxError as e:
         raise typer.BadParameter(str(e)) from None
-    learned = _skills(skills)
+    learned = _skills(skills, library)
     try:
         with _backend(base_url, model, api_key, gguf, threads, lora) as backend:
             planner = _planner(backend, learned, max_tokens, mode, examples, shots, similarity)
@@ -195,6 +212,7 @@ def plan_eval(
     lora: Lora = None,
     threads: Threads = 2,
     skills: Skills = None,
+    library: LibraryOpt = None,
     max_tokens: MaxTokens = None,
     mode: Mode = "skills",
     examples: Examples = None,
@@ -212,7 +230,7 @@ def plan_eval(
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
     cases = cases[:limit] if limit else cases
-    learned = _skills(skills)
+    learned = _skills(skills, library)
     results = []
     try:
         with _backend(base_url, model, api_key, gguf, threads, lora) as backend, _progress() as bar:
