@@ -34,10 +34,7 @@ def test_plan_prints_json_with_subtasks_code_and_a_feasible_verdict():
                 "--json",
                 "--base-url",
                 srv.base_url,
-                "--mode",
-                "motions",
-                "--shots",
-                "0",
+                *MOTIONS,
             ],
         )
     assert res.exit_code == 0, res.output
@@ -86,10 +83,7 @@ def test_plan_asks_for_an_ambiguous_object_and_plans_with_the_answer():
                 "cup2",
                 "--base-url",
                 srv.base_url,
-                "--mode",
-                "motions",
-                "--shots",
-                "0",
+                *MOTIONS,
             ],
         )
     assert res.exit_code == 0, res.output
@@ -131,10 +125,7 @@ def test_plan_eval_scores_executability_and_feasibility(tmp_path):
                 "--json",
                 "--base-url",
                 srv.base_url,
-                "--mode",
-                "motions",
-                "--shots",
-                "0",
+                *MOTIONS,
             ],
         )
     assert res.exit_code == 0, res.output

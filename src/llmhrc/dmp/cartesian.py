@@ -284,6 +284,8 @@ class CartesianDMP(DMPBase):
     of x, y, z (and gripper) use the ``(g - y0)`` amplitude scaling.
     """
 
+    KIND = "cartesian_dmp"
+
     @property
     def has_gripper(self) -> bool:
         """Whether the gripper width is part of the DMP."""
@@ -364,20 +366,6 @@ class CartesianDMP(DMPBase):
             velocities=v[:, :3],
             angular_velocities=omega,
         )
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-safe description (plain lists and numbers) for :meth:`from_dict`."""
-        if self.weights is None or self.start is None or self.goal is None or self.scaled is None:
-            raise ValueError("the DMP has not been fitted: call fit() first")
-        return {
-            "type": "cartesian_dmp",
-            "version": 1,
-            **self.config_dict(),
-            "start": self.start.tolist(),
-            "goal": self.goal.tolist(),
-            "scaled": [bool(b) for b in self.scaled],
-            "weights": self.weights.tolist(),
-        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> CartesianDMP:

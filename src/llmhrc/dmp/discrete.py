@@ -367,6 +367,21 @@ class DMPBase:
         }
 
     CONFIG_KEYS = ("n_basis", "method", "alpha_y", "beta_y", "alpha_s", "duration", "dt")
+    KIND = "dmp"  # the ``type`` of :meth:`to_dict`'s output
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe description (plain lists and numbers) for ``from_dict``."""
+        if self.weights is None or self.start is None or self.goal is None or self.scaled is None:
+            raise ValueError("the DMP has not been fitted: call fit() first")
+        return {
+            "type": self.KIND,
+            "version": 1,
+            **self.config_dict(),
+            "start": self.start.tolist(),
+            "goal": self.goal.tolist(),
+            "scaled": [bool(b) for b in self.scaled],
+            "weights": self.weights.tolist(),
+        }
 
     @staticmethod
     def config_kwargs(data: Mapping[str, Any], kind: str) -> dict[str, Any]:
@@ -418,6 +433,8 @@ class DiscreteDMP(DMPBase):
     unit of ``g - y0``; the others' are movement-primitives' unscaled weights).
     """
 
+    KIND = "discrete_dmp"
+
     @property
     def n_dims(self) -> int:
         """Number of dimensions (0 before fitting)."""
@@ -468,20 +485,6 @@ class DiscreteDMP(DMPBase):
         u = self.forcing(phase(times, tau, self.alpha_s)) * (amplitude / (tau * tau))
         y, v = integrate_linear(y0, g, u, step, k, d)
         return Rollout(times, y, v, k * (g - y) - d * v + u)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-safe description (plain lists and numbers) for :meth:`from_dict`."""
-        if self.weights is None or self.start is None or self.goal is None or self.scaled is None:
-            raise ValueError("the DMP has not been fitted: call fit() first")
-        return {
-            "type": "discrete_dmp",
-            "version": 1,
-            **self.config_dict(),
-            "start": self.start.tolist(),
-            "goal": self.goal.tolist(),
-            "scaled": [bool(b) for b in self.scaled],
-            "weights": self.weights.tolist(),
-        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> DiscreteDMP:
