@@ -19,6 +19,7 @@ from llmhrc.core.geometry import rot_z
 
 PLACE_CLEARANCE = 0.010  # the paper's "_above": 10 mm over the target
 HAND_CLEARANCE = 0.04  # lowest grasp height above the support, so the palm clears it
+BOTTOM_DOOR_CLEARANCE = 0.04  # set down this much higher in a cavity behind an open bottom-hinged door
 
 
 @dataclass(frozen=True)
@@ -123,9 +124,17 @@ def resolve(name: str, scene: Scene, *, held: Held | None, workspace_yaw: float)
         if t.suffix == "_above":
             raise InvalidArgumentError(f"{name!r}: put things inside an appliance ({obj.name}_inside), not on top")
         (x0, x1), (y0, y1), (z0, _) = g.cavity
-        local = np.array([x0 + 0.45 * (x1 - x0), (y0 + y1) / 2.0, z0 + 0.015 + lift])
+        # an open bottom-hinged door lies in front of the cavity: carry the object over its free
+        # end, not as deep (the arm stays above the door), and let it down a little above the floor
+        bottom = g.hinge == "bottom"
+        over = BOTTOM_DOOR_CLEARANCE if bottom else 0.0
+        depth = 0.30 if bottom else 0.45
+        local = np.array([x0 + depth * (x1 - x0), (y0 + y1) / 2.0, z0 + 0.015 + over + lift])
         p = obj.p + rot_z(obj.yaw) @ local
-        return Target(Pose.from_matrix(p, hand_rotation(a)), a, 0.20, obj)
+        r = hand_rotation(a)
+        if bottom:  # hand rolled over: the wrist and arm pass above the door's free end
+            r = r @ np.diag([-1.0, -1.0, 1.0])
+        return Target(Pose.from_matrix(p, r), a, 0.20, obj)
 
     # free objects and open containers
     top = object_bottom(obj) + obj.size[2]

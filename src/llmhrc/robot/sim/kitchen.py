@@ -307,7 +307,8 @@ def _appliance_xml(name: str, spec: ApplianceSpec, door_angle: float) -> str:
         door = f"""
       <body name="{name}_door" pos="0 {yc:.4f} {t:.4f}">
         <joint name="{name}_door" type="hinge" axis="0 -1 0" range="0 {g.open_limit}" damping="0.4"
-               frictionloss="0.9" armature="0.01" stiffness="0.6" springref="-0.1"/>
+               frictionloss="0.9" armature="0.01" stiffness="0.6" springref="-0.1"
+               solimpfriction="0.99 0.999 0.001"/>
         <inertial pos="{-dt / 2} 0 {g.door_height / 2:.4f}" mass="0.7" diaginertia="0.01 0.01 0.01"/>
         {_box((dt / 2, g.door_width / 2, g.door_height / 2), (-dt / 2, 0, g.door_height / 2), f, "0.1 0.1 0.1 1")}
         <geom name="{name}_handle_bar" class="furniture" type="capsule" size="{hr}" fromto="{-dt - so:.4f} {-hl:.4f} {g.handle_offset:.4f} {-dt - so:.4f} {hl:.4f} {g.handle_offset:.4f}" rgba="{COLORS["handle"]}"/>

@@ -30,6 +30,7 @@ STEPS_PER_TICK = 5  # of the 2 ms physics step
 WORKSPACE = ((-3.0, 3.0), (-3.0, 3.0), (0.05, 1.45))  # grasp-site limits, metres
 MAX_MOTION_S = 60.0  # simulated seconds one motion may take before it is refused as a timeout
 SERVO_BASE_COST = 0.02  # teleoperation: the whole-body IK moves the base readily
+KNOB_PREGRASP_WIDTH = 0.06  # metres between the fingers when approaching a knob
 SERVO_IK_ITERS = 10  # IK iterations per teleoperation step (the target is at most a step away)
 SERVO_POSTURE_SCALE = 0.02  # the arm's posture weight while teleoperated, relative to planned motions
 FOLLOW_BASE_COST = 0.02
@@ -613,21 +614,32 @@ class SimHSR:
         goal = tgt.pose
         pre = Pose(tuple(goal.p - tgt.approach * tgt.approach_distance), goal.quaternion)  # type: ignore[arg-type]
         hint = self._base_hint(goal, tgt.approach)
+        if tgt.obj is not None and kind_of(tgt.obj.cls) is Kind.KNOB and self.gripper_target() > KNOB_PREGRASP_WIDTH:
+            # fully open fingers would land on the door beside a narrow control panel
+            self.world.data.ctrl[self.world.act["gripper"]] = KNOB_PREGRASP_WIDTH / 2.0
         self.gaze = goal.p
         t0 = self.time
         retreat = self._retreat_poses(back=0.06, up=0.0)
         res = self._execute_poses(retreat, base_cost=0.5, what=f"{what} (retreat)")
         if not res.ok and res.failure is not Failure.TIMEOUT:
             return res
-        if np.linalg.norm(hint[:2] - self.q()[:2]) > 0.25:
-            res = self._drive_base(hint)
-            if not res.ok:
-                return res
         # lift clear of the clutter (with what is held) before travelling, come down in front of the goal
         cur = self.end_effector_pose()
         clear_z = max(cur.p[2], pre.p[2]) + 0.03
         if self.held is not None and scene is not None:
             clear_z = max(clear_z, self._clutter_top(scene) + self.held.grasp_height + 0.03)
+        if np.linalg.norm(hint[:2] - self.q()[:2]) > 0.25:
+            if self.held is not None:  # what is held rides over open doors while the base drives
+                res = self._execute_poses(
+                    [Pose((cur.p[0], cur.p[1], clear_z), cur.quaternion)], base_cost=0.5, what=f"{what} (lift)"
+                )
+                if not res.ok:
+                    return res
+            res = self._drive_base(hint)
+            if not res.ok:
+                return res
+            cur = self.end_effector_pose()
+            clear_z = max(clear_z, cur.p[2])
         up = Pose((cur.p[0], cur.p[1], clear_z), cur.quaternion)
         over = Pose((pre.p[0], pre.p[1], clear_z), goal.quaternion)
         res = self._execute_poses([up, over, pre, goal], base_hint=hint, what=what)
