@@ -71,14 +71,11 @@ def _rollout_error_mm(skill: StoredSkill) -> float:
 
 def _summary(skill: StoredSkill) -> dict[str, Any]:
     from llmhrc.core.goals import format_goal
+    from llmhrc.skills.learned import skill_to_dict
 
     return {
-        "name": skill.name,
-        "description": skill.description,
-        "target": skill.target,
-        "effects": [str(p) for p in skill.effects],
+        **skill_to_dict(skill.to_learned()),
         "effects_text": format_goal(skill.effects),
-        "grasps": skill.grasps,
         "created": skill.created,
         "samples": skill.samples,
         "duration_s": round(float(skill.demo.times[-1] - skill.demo.times[0]), 4),

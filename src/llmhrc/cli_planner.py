@@ -98,6 +98,16 @@ def _planner(backend, learned, max_tokens, mode, examples, shots, similarity):
         raise typer.BadParameter(str(e)) from None
 
 
+def _emit(doc: dict, out: Path | None, as_json: bool) -> bool:
+    """Write ``doc`` to ``out`` if given; print it as JSON if asked (then the caller prints no table)."""
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(doc, indent=1) + "\n")
+    if as_json:
+        out_console.print_json(json.dumps(doc))
+    return as_json
+
+
 def _fail(e: Exception) -> typer.Exit:
     console.print(f"[red]error:[/] {e}")
     return typer.Exit(2)
@@ -243,11 +253,7 @@ def plan_eval(
     except LlmhrcError as e:
         raise _fail(e) from None
     doc = summarise(results, commands=str(path), provider=str(provider), skills=[s.name for s in learned])
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(doc, indent=1) + "\n")
-    if as_json:
-        out_console.print_json(json.dumps(doc))
+    if _emit(doc, out, as_json):
         return
     t = Table("task", "n", "executability", "feasibility", title=f"planner on {path.name} ({provider})")
     for task, s in doc["per_task"].items():
@@ -334,11 +340,7 @@ def planner_baseline(
     if not train.is_file():
         raise typer.BadParameter(f"{train} does not exist: run `llmhrc planner corpus` first")
     doc = score_baseline(RetrievalBaseline.from_file(train, _similarity(similarity)), heldout or shipped_heldout())
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(doc, indent=1) + "\n")
-    if as_json:
-        out_console.print_json(json.dumps(doc))
+    if _emit(doc, out, as_json):
         return
     t = Table("family", "n", "exact", "feasible", title="no-LLM baseline on the held-out split")
     for fam, s in doc["per_family"].items():
