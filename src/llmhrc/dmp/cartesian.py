@@ -370,7 +370,7 @@ class CartesianDMP(DMPBase):
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> CartesianDMP:
         """Rebuild a fitted DMP from :meth:`to_dict`'s output; ValueError if ``data`` is malformed."""
-        kind = "cartesian_dmp"
+        kind = cls.KIND
         data = require_keys(data, (*cls.CONFIG_KEYS, "start", "goal", "scaled", "weights"), kind)
         dmp = cls(**cls.config_kwargs(data, kind))
         size = read_length(data, "start", kind)

@@ -489,7 +489,7 @@ class DiscreteDMP(DMPBase):
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> DiscreteDMP:
         """Rebuild a fitted DMP from :meth:`to_dict`'s output; ValueError if ``data`` is malformed."""
-        kind = "discrete_dmp"
+        kind = cls.KIND
         data = require_keys(data, (*cls.CONFIG_KEYS, "start", "goal", "scaled", "weights"), kind)
         dmp = cls(**cls.config_kwargs(data, kind))
         dims = read_length(data, "start", kind)
