@@ -133,8 +133,9 @@ def _velocity_spans(t: Array) -> Array:
 def integrate_quaternion(q0: Array, goal: Array, u: Array, dt: float, k: float, d: float) -> tuple[Array, Array]:
     """Orientations (n, 4) and angular velocities (n, 3) of the quaternion DMP by semi-implicit Euler.
 
-    Step j: ``ω += dt (k r - d ω + u[j-1])`` with ``r = 2 log(g * conj(q))`` at sample j-1, then
-    ``q = exp(dt ω) * q``. ``u[-1]`` is unused.
+    Step j: ``ω += dt (k r - d ω + u[j])`` with ``r = 2 log(g * conj(q))`` at sample j-1, then
+    ``q = exp(dt ω) * q``; the forcing term is taken at the step's end phase, as in
+    movement-primitives. ``u[0]`` is unused.
     """
     # A plain-float loop is the fast way in CPython. It tracks the error e = g * conj(q) rather than q:
     # q_k = exp(dt ω) * q_(k-1) is e_k = e_(k-1) * conj(exp(dt ω)), one product per step instead of two,
@@ -146,7 +147,7 @@ def integrate_quaternion(q0: Array, goal: Array, u: Array, dt: float, k: float, 
     errors, omegas = [ew, ex, ey, ez], [wx, wy, wz]
     push_e, push_w = errors.extend, omegas.extend
     sqrt, atan2, sin, cos = math.sqrt, math.atan2, math.sin, math.cos
-    for fx, fy, fz in (u[:-1] * dt).tolist():
+    for fx, fy, fz in (u[1:] * dt).tolist():
         # kdt * r = c * (ex, ey, ez), on the shorter path (-e is the same rotation)
         vn = sqrt(ex * ex + ey * ey + ez * ez)
         if vn == 0.0:

@@ -22,21 +22,22 @@ Weights, ``method`` (numbers measured on tests/test_dmp.py's demonstration: a 0.
 lift, 500 samples over 2 s, N = 15, maximum position error of the rollout against the demonstration):
 
 * ``"lstsq"`` (default): one global least-squares fit of all N weights of a dimension to the target
-  forcing term: 0.55 mm (0.10 mm at a tenth of the step: most of it is the Euler step, not the fit).
+  forcing term: 1.7 mm (0.2 mm at a tenth of the step: most of it is the Euler step, not the fit).
 * ``"lwr"``: locally weighted regression, each weight fitted on its own under its Gaussian (the
   paper's Eq. 2.14): 38 mm. Overlapping bases fitted one by one blur the forcing term; it is offered
   for comparison with the paper.
 
-Integration is semi-implicit Euler at a fixed ``dt``: each step takes the acceleration (forcing term
-included) at its start, updates the velocity, then the position with the new velocity. Because the
+Integration is semi-implicit Euler at a fixed ``dt``, movement-primitives' ``euler`` step: each step
+takes the spring-damper acceleration at its start and the forcing term at its end phase, updates
+the velocity, then the position with the new velocity. Because the
 model is linear and the phase is known in closed form, the rollout needs no Python loop: the state
 after k steps is ``A^k x0`` plus the convolution of the step's impulse response with the precomputed
 forcing term (matrix powers by doubling, convolution by FFT), the same recursion exact to rounding.
 
-The fit is movement-primitives' (0.9.1; same weights to 1e-8 relative). Its ``euler`` step takes the
-forcing term at the step's end instead, which runs its rollouts about a step ahead: on the
-demonstration above it is 1.7 mm off (ours 0.55 mm), and the two differ by 1.5 mm at the
-demonstration's step but agree to 0.15 mm at a tenth of it.
+The fit and the step are movement-primitives' (0.9.1; same weights to 1e-8 relative, rollouts equal
+to rounding at the demonstration's own step; ``bench/dmp_bench.py``). Taking the forcing term at the
+step's start instead reproduces the demonstration above better (0.55 mm) but leaves the reference
+implementation by 1.5 mm; agreement with the reference was chosen.
 """
 
 from __future__ import annotations
@@ -210,8 +211,9 @@ def integrate_linear(
 ) -> tuple[Array, Array]:
     """Positions and velocities (n, dims) of ``ÿ = k (g - y) - d ẏ + u`` by semi-implicit Euler.
 
-    Step ``j`` (from sample j-1 to j) is ``ẏ += dt (k (g - y) - d ẏ + u[j-1]); y += dt ẏ``, all at
-    sample j-1; ``u[-1]`` is unused. Computed in closed form (matrix powers and an FFT convolution).
+    Step ``j`` (from sample j-1 to j) is ``ẏ += dt (k (g - y) - d ẏ + u[j]); y += dt ẏ`` with ``y``
+    and ``ẏ`` at sample j-1 and the forcing term at the step's end phase, as movement-primitives
+    integrates; ``u[0]`` is unused. Computed in closed form (matrix powers and an FFT convolution).
     """
     n, dims = u.shape
     a = np.array([[1.0 - dt * dt * k, dt * (1.0 - dt * d)], [-dt * k, 1.0 - dt * d]])  # on (y - g, ẏ)
@@ -227,7 +229,7 @@ def integrate_linear(
     x = powers @ x0  # free response (n, 2, dims)
     impulse = powers @ np.array([dt * dt, dt])  # response to one step's input (n, 2)
     forced = np.zeros_like(u)
-    forced[1:] = u[:-1]
+    forced[1:] = u[1:]
     size = 1 << (2 * n - 1).bit_length()
     spec = np.fft.rfft(impulse, size, axis=0)[:, :, None] * np.fft.rfft(forced, size, axis=0)[:, None, :]
     x += np.fft.irfft(spec, size, axis=0)[:n]
