@@ -404,6 +404,15 @@ def _register_dmp() -> None:
 _register_dmp()
 
 
+def _register_runtime() -> None:
+    from llmhrc import cli_run
+
+    app.command("run")(cli_run.run)
+
+
+_register_runtime()
+
+
 def _progress() -> Progress:
     return Progress(
         TextColumn("{task.description}"),

@@ -15,6 +15,8 @@ class Failure(StrEnum):
     GRASP_MISSED = "grasp missed"
     TIMEOUT = "timeout"
     STOPPED = "stopped"
+    PERCEPTION_MISS = "perception miss"  # the target is not (or no longer) seen
+    DMP_FAILED = "dmp failed"  # a taught skill could not be played (refused rollout, unknown skill)
 
 
 @dataclass(frozen=True)

@@ -47,3 +47,49 @@ def obstacles_between(
         if in_triangle(o.p[:2], b, t):
             out.append(o)
     return sorted(out, key=lambda o: float(np.linalg.norm(o.p[:2] - b)))
+
+
+def free_place(
+    scene: Scene,
+    obj: SceneObject,
+    table: tuple[tuple[float, float], tuple[float, float]],
+    keep_clear: list[tuple[np.ndarray, np.ndarray]],
+    *,
+    clearance: float = 0.09,
+    step: float = 0.03,
+) -> tuple[float, float] | None:
+    """A free spot on the table for ``obj``, nearest to it, off every path in ``keep_clear``.
+
+    Args:
+        table: ((x_min, x_max), (y_min, y_max)) of where things may be set down.
+        keep_clear: (base_xy, target_xy) triangles (Algorithm 2's) the spot must lie outside.
+        clearance: free table around the spot, beyond the objects' own footprints.
+    """
+    (x0, x1), (y0, y1) = table
+    others = [o for o in scene.objects if o.name != obj.name and _kind(o.cls) not in (Kind.HANDLE, Kind.KNOB)]
+    best: tuple[float, float] | None = None
+    best_d = np.inf
+    for x in np.arange(x0, x1 + 1e-9, step):
+        for y in np.arange(y0, y1 + 1e-9, step):
+            p = np.array([x, y])
+            if any(in_triangle(p, b, t) for b, t in keep_clear):
+                continue
+            if any(_too_close(p, o, obj, clearance) for o in others):
+                continue
+            d = float(np.linalg.norm(p - obj.p[:2]))
+            if d < best_d:
+                best, best_d = (float(x), float(y)), d
+    return best
+
+
+def _too_close(p: np.ndarray, o: SceneObject, moving: SceneObject, clearance: float) -> bool:
+    half = np.asarray(o.size[:2], dtype=float) / 2.0 + max(moving.size[:2]) / 2.0 + clearance
+    rel = np.abs(p - o.p[:2])
+    return bool((rel <= half).all())
+
+
+def _kind(cls: str) -> Kind | None:
+    try:
+        return kind_of(cls)
+    except KeyError:
+        return None

@@ -1,8 +1,14 @@
-"""Perception on a robot: a head scan, detection and placement per frame, Algorithm 1 labels."""
+"""Perception on a robot: a head scan, detection and placement per frame, Algorithm 1 labels.
+
+A ``Perceiver`` gives the executor a fresh scene before each sub-task: ``ScanPerceiver`` sweeps
+the head camera and detects (YOLO, or the simulator's segmentation as a reference);
+``TruthPerceiver`` reads the simulator's true state (perfect perception, for comparisons).
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -10,6 +16,8 @@ from llmhrc.core import Scene
 from llmhrc.perception.detection import Detector
 from llmhrc.perception.pipeline import LabelTracker, Percept, perceive_frame, to_scene
 from llmhrc.robot.base import CameraFrame
+
+MOVED_LABEL_RADIUS = 0.10  # metres: a re-detection this close to a known object is that object
 
 # where a head scan looks, relative to the robot: along the table front, a little above its top
 SCAN_OFFSETS = (1.1, 0.55, 0.0, -0.55, -1.1)
@@ -26,6 +34,91 @@ class ScanResult:
     @property
     def scene(self) -> Scene:
         return to_scene(self.labelled)
+
+
+class Perceiver(Protocol):
+    """Where the executor's scene comes from."""
+
+    name: str
+
+    def scene(self, robot: object) -> Scene: ...
+
+
+@dataclass
+class ScanPerceiver:
+    """A head scan with ``detector`` each time; labels stay those of the first scan of the command.
+
+    Later scans keep an object's label when it is re-detected near where it was, give a moved one
+    (the only unmatched object of its class) its old label, and keep an object not seen this time
+    (hidden behind a door, in the hand) where it was last seen.
+    """
+
+    detector: Detector
+    offsets: tuple[float, ...] = SCAN_OFFSETS
+    last: ScanResult | None = None
+    known: dict[str, Percept] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.detector.name
+
+    def reset(self) -> None:
+        """Forget the labels: the next scan labels left to right afresh (a new command)."""
+        self.known = {}
+        self.last = None
+
+    def scene(self, robot: object) -> Scene:
+        result = scan_scene(robot, self.detector, offsets=self.offsets)
+        self.last = result
+        self.known = carry_labels(self.known, result.labelled) if self.known else dict(result.labelled)
+        return to_scene(self.known)
+
+
+class TruthPerceiver:
+    """The simulator's true object list (perfect perception)."""
+
+    name = "truth"
+
+    def scene(self, robot: object) -> Scene:
+        from llmhrc.robot.sim.truth import true_scene
+
+        return true_scene(robot.world)  # type: ignore[attr-defined]
+
+
+def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str, Percept]:
+    """``fresh`` under the labels of ``known`` (see ``ScanPerceiver``)."""
+    out: dict[str, Percept] = {}
+    for cls in {p.cls for p in (*known.values(), *fresh.values())}:
+        old = [(n, p) for n, p in known.items() if p.cls == cls]
+        new = [p for p in fresh.values() if p.cls == cls]
+        pairs = sorted(
+            (float(np.linalg.norm((p.position - q.position)[:2])), i, j)
+            for i, p in enumerate(new)
+            for j, (_, q) in enumerate(old)
+        )
+        used_new: set[int] = set()
+        used_old: set[int] = set()
+        for dist, i, j in pairs:
+            if dist <= MOVED_LABEL_RADIUS and i not in used_new and j not in used_old:
+                used_new.add(i)
+                used_old.add(j)
+                out[old[j][0]] = new[i]
+        rest_new = [i for i in range(len(new)) if i not in used_new]
+        rest_old = [j for j in range(len(old)) if j not in used_old]
+        if len(rest_new) == 1 and len(rest_old) == 1:  # the one that moved
+            out[old[rest_old[0]][0]] = new[rest_new[0]]
+            rest_new, rest_old = [], []
+        for j in rest_old:  # not seen this time: where it was last seen
+            out[old[j][0]] = old[j][1]
+        taken = set(out) | set(known)
+        for i in rest_new:
+            if not old and len(rest_new) == 1:
+                label = cls  # a single object keeps its class name
+            else:
+                label = next(f"{cls}{k}" for k in range(2 if cls in taken else 1, 1000) if f"{cls}{k}" not in taken)
+            out[label] = new[i]
+            taken.add(label)
+    return out
 
 
 def scan_scene(

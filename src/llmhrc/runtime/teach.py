@@ -292,70 +292,20 @@ def teach(
             if isinstance(demonstrator, str)
             else demonstrator
         )
-        scenes: list[tuple[float, Scene]] = []
-        realtime = isinstance(teleop, KeyboardTeleoperator)
-        last_status = [-1.0]
-
-        def on_tick(st: TeleopState, _cmd: TeleopCommand) -> None:
-            scenes.append((st.time, scene()))
-            if realtime and st.time - last_status[0] >= 1.0:  # a person needs to see where the hand is
-                last_status[0] = st.time
-                say(_status(robot, st))
-
-        if isinstance(teleop, KeyboardTeleoperator):  # a person at this terminal: real time, keys read raw
-            say(f"teleoperate the robot: {KEY_HELP}")
-            with teleop:
-                result = drive(robot, teleop, rate_hz=rate_hz, max_seconds=max_seconds, on_tick=on_tick, realtime=True)
-        else:
-            result = drive(robot, teleop, rate_hz=rate_hz, max_seconds=max_seconds, on_tick=on_tick)
-        if not result.finished:
-            raise DemonstrationError(
-                f"the demonstration did not finish within {max_seconds:.0f} s of robot time; finish it "
-                "(X or Esc on the keyboard, done in the browser) once the sub-task is done"
-            )
-        demo = result.recorder.demonstration()
-        parts = segments(demo, len(task.segments))
+        demo, scenes = record_demonstration(robot, teleop, rate_hz=rate_hz, max_seconds=max_seconds, say=say)
+        # 4. name and fit each segment in its target's frame; 5. save with the updated sequence
+        proposal = fit_demonstration(task, demo, scenes, list(known))
+        say(f"recorded {demo.duration:.1f} s ({len(demo)} samples) in {len(proposal.skills)} segment(s)")
+        save_proposal(library, proposal)
+        new_calls = proposal.calls
         report.demo_seconds = round(demo.duration, 2)
-        report.segment_seconds = [round(p.duration, 2) for p in parts]
-        say(f"recorded {demo.duration:.1f} s ({len(demo)} samples) in {len(parts)} segment(s)")
-
-        # 4. name and fit each segment in its target's frame
-        names: list[str] = []
-        fitted: list[tuple[Segment, str, CartesianDMP, PoseTrajectory, Pose, bool]] = []
-        for k, (seg, part) in enumerate(zip(task.segments, parts)):
-            name = name_skill(task.subtask, seg.name_target, [*known, *names], segment=k)
-            names.append(name)
-            frame = target_frame(_scene_at(scenes, float(part.times[0])), seg.frame)
-            local = to_frame(demonstration_trajectory(part), frame.position, frame.quaternion)
-            dmp = CartesianDMP().fit_trajectory(local)
-            fitted.append((seg, name, dmp, local, frame, bool(part.gripper_command[-1] <= CLOSED_COMMAND)))
-
-        # 5. the sub-task's updated sequence, and the skills, saved together
-        basic = expand([task.call]).subtasks[0].calls
-        new_calls, edits = edit_sequence(basic, names, ends_gripping=fitted[-1][5])
-        sequence = tuple(str(c) for c in new_calls)
-        for k, (seg, name, dmp, local, frame, closed_at_end) in enumerate(fitted):
-            last = k == len(fitted) - 1
-            library.save(
-                StoredSkill(
-                    name=name,
-                    description=seg.description,
-                    target=seg.frame,
-                    dmp=dmp,
-                    demo=local,
-                    frame=frame,
-                    effects=task.goal if last else (),
-                    grasps=closed_at_end and not last,
-                    subtask=task.subtask,
-                    sequence=sequence,
-                ),
-                replace=True,
-            )
+        report.segment_seconds = proposal.segment_seconds
         report.taught = True
-        report.skills = names
-        report.sequence = list(sequence)
-        report.edits = [str(e) for e in edits]
-        say(f"saved {', '.join(names)} in {library.path}; '{task.subtask}' is now: {', '.join(sequence)}")
+        report.skills = proposal.names
+        report.sequence = list(proposal.sequence)
+        report.edits = [str(e) for e in proposal.edits]
+        now = ", ".join(proposal.sequence)
+        say(f"saved {', '.join(proposal.names)} in {library.path}; '{task.subtask}' is now: {now}")
 
         # 6. resume: the rest of the updated sub-task after the taught part
         last_dmp = max(i for i, c in enumerate(new_calls) if c.name == "dmp_publish")
@@ -369,6 +319,148 @@ def teach(
         report.wall_seconds = round(time.perf_counter() - t_wall, 2)
         say("resumed: " + ("the sub-task's goal holds" if report.success else f"not done: {report.reason}"))
     return report
+
+
+@dataclass
+class TeachProposal:
+    """A fitted demonstration, before it is saved: the skills with their suggested names."""
+
+    task: TeachTask
+    skills: list[StoredSkill]
+    calls: list[MotionCall]
+    edits: list[SequenceEdit]
+    demo_seconds: float
+    segment_seconds: list[float]
+
+    @property
+    def names(self) -> list[str]:
+        return [s.name for s in self.skills]
+
+    @property
+    def sequence(self) -> tuple[str, ...]:
+        return tuple(str(c) for c in self.calls)
+
+    def renamed(self, names: dict[str, str]) -> TeachProposal:
+        """The proposal with skills renamed (``{suggested: chosen}``), the sequence following."""
+        from dataclasses import replace
+
+        skills = [replace(s, name=names.get(s.name, s.name)) for s in self.skills]
+        calls = [
+            MotionCall(c.name, (names.get(str(c.args[0]), c.args[0]),)) if c.name == "dmp_publish" else c
+            for c in self.calls
+        ]
+        seq = tuple(str(c) for c in calls)
+        return replace(self, skills=[replace(s, sequence=seq) for s in skills], calls=calls)
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "task": self.task.id,
+            "subtask": self.task.subtask,
+            "skills": self.names,
+            "descriptions": [s.description for s in self.skills],
+            "targets": [s.target for s in self.skills],
+            "sequence": list(self.sequence),
+            "edits": [str(e) for e in self.edits],
+            "demo_seconds": self.demo_seconds,
+            "segment_seconds": self.segment_seconds,
+        }
+
+
+def teach_task_for(subtask: str) -> TeachTask | None:
+    """The teachable sub-task whose description is ``subtask`` ("open the oven"), if any."""
+    key = subtask.strip().lower()
+    return next((t for t in TEACH_TASKS.values() if t.subtask.lower() == key), None)
+
+
+def record_demonstration(
+    robot: SimHSR,
+    teleop: Teleoperator,
+    *,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    max_seconds: float = 180.0,
+    realtime: bool | None = None,
+    say: Callable[[str], None] = lambda _m: None,
+) -> tuple[Demonstration, list[tuple[float, Scene]]]:
+    """Let ``teleop`` drive ``robot`` and record the hand; also the true scene at every tick.
+
+    ``realtime`` (default: for a person, i.e. not the scripted demonstrator) paces the simulation to
+    the wall clock.
+
+    Raises:
+        DemonstrationError: the demonstration did not finish, was too short or left the workspace.
+    """
+    scenes: list[tuple[float, Scene]] = []
+    person = not isinstance(teleop, ScriptedDemonstrator)
+    realtime = person if realtime is None else realtime
+    last_status = [-1.0]
+
+    def on_tick(st: TeleopState, _cmd: TeleopCommand) -> None:
+        scenes.append((st.time, true_scene(robot.world)))
+        if person and st.time - last_status[0] >= 1.0:  # a person needs to see where the hand is
+            last_status[0] = st.time
+            say(_status(robot, st))
+
+    if isinstance(teleop, KeyboardTeleoperator):  # a person at this terminal: keys read raw
+        say(f"teleoperate the robot: {KEY_HELP}")
+        with teleop:
+            result = drive(robot, teleop, rate_hz=rate_hz, max_seconds=max_seconds, on_tick=on_tick, realtime=True)
+    else:
+        result = drive(robot, teleop, rate_hz=rate_hz, max_seconds=max_seconds, on_tick=on_tick, realtime=realtime)
+    if not result.finished:
+        if robot.stop_event.is_set():
+            raise DemonstrationError("the demonstration was stopped before it was finished; nothing was saved")
+        raise DemonstrationError(
+            f"the demonstration did not finish within {max_seconds:.0f} s of robot time; finish it "
+            "(X or Esc on the keyboard, done in the browser) once the sub-task is done"
+        )
+    return result.recorder.demonstration(), scenes
+
+
+def fit_demonstration(
+    task: TeachTask, demo: Demonstration, scenes: list[tuple[float, Scene]], known: Sequence[str]
+) -> TeachProposal:
+    """Cut ``demo`` into ``task``'s segments, name each (``known``: the library's names) and fit its DMP.
+
+    Raises:
+        DemonstrationError: the demonstration is not cut into the expected segments.
+    """
+    parts = segments(demo, len(task.segments))
+    names: list[str] = []
+    fitted: list[tuple[Segment, str, CartesianDMP, PoseTrajectory, Pose, bool]] = []
+    for k, (seg, part) in enumerate(zip(task.segments, parts)):
+        name = name_skill(task.subtask, seg.name_target, [*known, *names], segment=k)
+        names.append(name)
+        frame = target_frame(_scene_at(scenes, float(part.times[0])), seg.frame)
+        local = to_frame(demonstration_trajectory(part), frame.position, frame.quaternion)
+        dmp = CartesianDMP().fit_trajectory(local)
+        fitted.append((seg, name, dmp, local, frame, bool(part.gripper_command[-1] <= CLOSED_COMMAND)))
+    basic = expand([task.call]).subtasks[0].calls
+    new_calls, edits = edit_sequence(basic, names, ends_gripping=fitted[-1][5])
+    sequence = tuple(str(c) for c in new_calls)
+    skills = []
+    for k, (seg, name, dmp, local, frame, closed_at_end) in enumerate(fitted):
+        last = k == len(fitted) - 1
+        skills.append(
+            StoredSkill(
+                name=name,
+                description=seg.description,
+                target=seg.frame,
+                dmp=dmp,
+                demo=local,
+                frame=frame,
+                effects=task.goal if last else (),
+                grasps=closed_at_end and not last,
+                subtask=task.subtask,
+                sequence=sequence,
+            )
+        )
+    return TeachProposal(task, skills, new_calls, edits, round(demo.duration, 2), [round(p.duration, 2) for p in parts])
+
+
+def save_proposal(library: DMPLibrary, proposal: TeachProposal) -> None:
+    """Save the proposal's skills (replacing skills of the same names)."""
+    for skill in proposal.skills:
+        library.save(skill, replace=True)
 
 
 def demonstration_trajectory(demo: Demonstration) -> PoseTrajectory:

@@ -8,6 +8,7 @@ tracked by the joint position servos; objects move only through contact.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -23,7 +24,7 @@ from llmhrc.robot.sim import hsr_model, kitchen
 from llmhrc.robot.sim.camera import HeadCamera
 from llmhrc.robot.sim.ik import WholeBodyIK
 from llmhrc.robot.sim.world import World
-from llmhrc.robot.targets import Held, Target, facing, hand_rotation, resolve
+from llmhrc.robot.targets import PLACE_CLEARANCE, Held, Target, facing, hand_rotation, resolve
 
 CONTROL_DT = 0.01  # servo set-points are updated at 100 Hz
 STEPS_PER_TICK = 5  # of the 2 ms physics step
@@ -106,7 +107,9 @@ class SimHSR:
         self.held: Held | None = None
         self._held_body: int | None = None
         self._grasp_candidate: Target | None = None
-        self.stop_event = threading.Event()
+        self.stop_event = threading.Event()  # set: hold at the next control step, refuse motions
+        self.estopped = False
+        self._stop_seen: float | None = None
         self.on_frame: list[Callable[[CameraFrame], None]] = []
         self.on_tick: list[Callable[[], None]] = []
         self._camera: HeadCamera | None = None
@@ -174,7 +177,28 @@ class SimHSR:
 
     # ------------------------------------------------------------------ low level
 
+    def stop_observed_at(self) -> float | None:
+        """``time.perf_counter()`` of the control step that first saw ``stop_event`` (None: not yet)."""
+        return self._stop_seen
+
+    def emergency_stop(self) -> None:
+        """Hold every joint where it is at the next control step and refuse motions until ``reset_stop``.
+
+        (In simulation the brakes are the position servos frozen at the measured joint values.)
+        """
+        self.estopped = True
+        self.stop_event.set()
+
+    def reset_stop(self) -> None:
+        """Accept motions again after a stop or an emergency stop."""
+        self.estopped = False
+        self._stop_seen = None
+        self.stop_event.clear()
+
     def _advance(self) -> None:
+        if self.stop_event.is_set() and self._stop_seen is None:
+            self._stop_seen = time.perf_counter()
+            self._hold_still()
         if self.gaze is not None:
             self._aim_head(self.gaze)
         self.world.step(STEPS_PER_TICK)
@@ -647,6 +671,27 @@ class SimHSR:
             self._grasp_candidate = tgt
         return MotionResult(res.ok, res.failure, res.detail, self.time - t0)
 
+    def reach_base(self, target: str, scene: Scene) -> tuple[float, float, float]:
+        """Where the base will stand to reach ``target`` (Algorithm 2's triangle starts there)."""
+        tgt = resolve(target, scene, held=self.held, workspace_yaw=kitchen.TABLE_YAW)
+        x, y, yaw = self._base_hint(tgt.pose, tgt.approach)
+        return float(x), float(y), float(yaw)
+
+    def table_area(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((x_min, x_max), (y_min, y_max)) of the table where things may be set down within reach."""
+        x0 = kitchen.TABLE_FRONT_X + 0.10
+        return (x0, x0 + 0.16), (-kitchen.TABLE_HALF_LENGTH + 0.12, kitchen.TABLE_HALF_LENGTH - 0.12)
+
+    def hold(self) -> None:
+        """Hold every joint where it is now."""
+        self._hold_still()
+
+    def table_place_pose(self, x: float, y: float) -> Pose:
+        """The grasp-site pose that sets what is held down on the table at (x, y), approached from the front."""
+        height = self.held.grasp_height if self.held is not None else 0.04
+        rot = hand_rotation(facing(kitchen.TABLE_YAW))
+        return Pose.from_matrix(np.array([x, y, TABLE_HEIGHT + PLACE_CLEARANCE + height]), rot)
+
     def _clutter_top(self, scene: Scene) -> float:
         """Highest top of the free objects on the table, except the one held."""
         tops = [
@@ -690,6 +735,8 @@ class SimHSR:
 
     def gripper_control(self, command: str | float) -> MotionResult:
         """``open``, ``close`` (25 N), ``close_low`` (8 N, for fragile things) or a width in metres."""
+        if self.stop_event.is_set():
+            return MotionResult.failed(Failure.STOPPED, "the robot is stopped: reset the stop first")
         w = self.world
         m = w.model
         act = w.act["gripper"]

@@ -1,0 +1,210 @@
+"""``llmhrc run "COMMAND"``: one command through a Session, from the terminal."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+from rich.console import Console
+from rich.prompt import Prompt
+from rich.table import Table
+
+from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads
+
+if TYPE_CHECKING:
+    from llmhrc.runtime.events import Event
+    from llmhrc.runtime.session import Session
+
+console = Console(stderr=True)
+
+STYLE = {
+    "step_succeeded": "green",
+    "step_failed": "red",
+    "help_needed": "yellow",
+    "question": "yellow",
+    "task_done": "bold green",
+    "task_failed": "bold red",
+    "taught": "bold cyan",
+    "obstacle": "magenta",
+    "stopped": "red",
+    "estopped": "bold red",
+}
+QUIET = ("perceived", "message")
+
+
+def print_event(ev: Event) -> None:
+    """One line per event for a person at the terminal."""
+    kind = ev.kind.value
+    if kind in QUIET and not ev.data.get("text", "").startswith(("saved", "demonstration", "recorded", "stop")):
+        return
+    if kind == "plan_ready":
+        return  # printed as a table
+    style = STYLE.get(kind, "dim" if kind.startswith("step_started") else "")
+    prefix = "  " if kind.startswith("step") else ""
+    if ev.data.get("removal"):
+        prefix += "[magenta](clearing)[/] "
+    label = kind.replace("_", " ")
+    text = ev.text()
+    console.print(f"{prefix}[{style}]{label}[/]: {text}" if style else f"{prefix}{label}: {text}", highlight=False)
+
+
+def print_plan(session: Session) -> None:
+    st = session.status()
+    plan = st["plan"]
+    t = Table("#", "sub-task", "motion calls", title=f"plan for {session.command!r}")
+    for i, sub in enumerate(plan["subtasks"]):
+        mark = " [yellow](cannot: teach it)[/]" if sub["infeasible"] else ""
+        t.add_row(str(i), sub["description"] + mark, "\n".join(c["text"] for c in sub["calls"]))
+    console.print(t)
+    verdict = "[green]feasible[/]" if st["feasible"] else f"[yellow]not feasible[/]: {st['reason']}"
+    console.print(f"feasibility: {verdict}", highlight=False)
+
+
+def drive_session(session: Session, command: str, *, answer: str | None, yes: bool, demonstrator: str) -> str:
+    """Submit ``command`` and see it through, asking the person where needed; the final state."""
+    from llmhrc.runtime.session import SessionError
+
+    session.submit(command)
+    while True:
+        try:
+            state = session.wait()
+        except KeyboardInterrupt:
+            console.print("[red]stopping[/]: the robot holds where it is")
+            session.stop()
+            state = session.wait(30.0)
+        st = session.status()
+        if state == "question":
+            q = st["question"]
+            choice = answer
+            if choice is None:
+                if not sys.stdin.isatty():
+                    console.print(f"[yellow]?[/] {q['question']} — give --answer one of {', '.join(q['choices'])}")
+                    return "question"
+                choice = Prompt.ask(q["question"], choices=q["choices"], console=console)
+            answer = None
+            session.answer(choice)
+            continue
+        if state == "review":
+            print_plan(session)
+            if not yes:
+                if not sys.stdin.isatty():
+                    console.print("[yellow]review the plan, then run again with --yes to execute it[/]")
+                    return "review"
+                if Prompt.ask("run this plan?", choices=["y", "n"], default="y", console=console) != "y":
+                    return "review"
+            session.approve()
+            continue
+        if state == "needs_help":
+            help_ = st["help"] or {}
+            console.print(f"[yellow]help needed[/]: {help_.get('reason', st['reason'])}", highlight=False)
+            options = [o for o in help_.get("options", []) if o != "run anyway"] or ["abort"]
+            choice = "teach" if yes and "teach" in options else None
+            if choice is None:
+                if not sys.stdin.isatty():
+                    return "needs_help"
+                choice = Prompt.ask("what now?", choices=[*options, "run anyway"], default=options[0], console=console)
+            try:
+                if choice == "teach":
+                    session.teach_start(None, demonstrator)
+                    state = session.wait()
+                    if state == "teach_review":
+                        p = session.status()["teach"]
+                        if (
+                            yes
+                            or Prompt.ask(f"save as {', '.join(p['skills'])}?", choices=["y", "n"], default="y") == "y"
+                        ):
+                            session.teach_save()
+                        else:
+                            session.teach_discard()
+                            return "needs_help"
+                elif choice == "retry":
+                    session.retry()
+                elif choice == "skip":
+                    session.skip()
+                elif choice == "run anyway":
+                    session.approve_anyway()
+                else:
+                    return "needs_help"
+            except SessionError as e:
+                console.print(f"[red]{e}[/]")
+                return "needs_help"
+            continue
+        return state
+
+
+def run(
+    command: Annotated[str, typer.Argument(help='what the robot should do, e.g. "warm up the apple"')],
+    task: Annotated[
+        str | None,
+        typer.Option(help="simulated task whose scene (and goal) to use; default: the task with this command"),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="scene seed")] = 0,
+    detector: Annotated[str, typer.Option(help="yolo (default), segmentation (simulator masks) or truth")] = "yolo",
+    library: Annotated[
+        Path | None, typer.Option(help="DMP library (default: LLMHRC_DMP_LIBRARY or the user's)")
+    ] = None,
+    answer: Annotated[str | None, typer.Option(help="answer to the planner's question, e.g. cup2")] = None,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="run the plan and teach (scripted) without asking")] = False,
+    demonstrator: Annotated[str, typer.Option(help="who teaches a sub-task: scripted or keyboard")] = "scripted",
+    video: Annotated[Path | None, typer.Option(help="write the head camera to this MP4 or GIF")] = None,
+    runs_dir: Annotated[
+        Path | None, typer.Option(help="folder for the run log (default: the data folder's runs/)")
+    ] = None,
+    realtime: Annotated[float, typer.Option(help="pace the simulation to the wall clock (1.0); 0: fast")] = 0.0,
+    as_json: Annotated[bool, typer.Option("--json", help="print the outcome as one JSON object")] = False,
+    base_url: BaseUrl = None,
+    model: Model = None,
+    api_key: ApiKey = None,
+    gguf: Gguf = None,
+    lora: Lora = None,
+    threads: Threads = 2,
+) -> None:
+    """Run COMMAND on the simulated robot: perceive, plan, review, execute, teach where needed.
+
+    Prints every step as it happens and writes a run log (JSON lines). Ctrl-C stops the robot
+    (it holds where it is). Exit code 0: the task succeeded; 1: it did not (or needs a person);
+    2: it could not start.
+    """
+    from llmhrc import media
+    from llmhrc.core import LlmhrcError
+    from llmhrc.planner.backends import make_backend
+    from llmhrc.planner.defaults import make_planner
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.session import Session, SessionConfig
+
+    matched = next((t.id for t in TASKS.values() if t.command == command.strip().lower()), None)
+    task_id = task or matched or "warm_up_apple"
+    cfg = SessionConfig(
+        task=task_id,
+        seed=seed,
+        detector=detector,
+        library=library,
+        runs_dir=runs_dir,
+        realtime=realtime,
+        auto_run=False,
+        demonstrator=demonstrator,
+        keep_frames=video is not None,
+    )
+    try:
+        backend = make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
+    except (LlmhrcError, ValueError) as e:
+        console.print(f"[red]error:[/] {e}")
+        raise typer.Exit(2) from None
+    try:
+        with backend, Session(cfg, planner=make_planner(backend)) as session:
+            session.bus.subscribe(print_event)
+            state = drive_session(session, command, answer=answer, yes=yes, demonstrator=demonstrator)
+            st = session.status()
+            if video is not None and session.frames:
+                console.print(f"video: {media.save_video(video, session.frames)}")
+    except (LlmhrcError, ValueError) as e:
+        console.print(f"[red]error:[/] {e}")
+        raise typer.Exit(2) from None
+    console.print(f"run log: {st['log']}", highlight=False)
+    if as_json:
+        sys.stdout.write(json.dumps({**st, "final": state}) + "\n")
+    if state != "done":
+        raise typer.Exit(1)

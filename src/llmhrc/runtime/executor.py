@@ -1,0 +1,293 @@
+"""The Executor: runs a validated plan on a robot, sub-task by sub-task, and reports every step.
+
+Before each sub-task it asks perception for a fresh scene (labels stay those of the command's
+first scan). Before the sub-task's first reach it runs Algorithm 2: movable objects inside the
+triangle between where the base will stand and the target are obstacles (the target itself,
+appliances and their parts, and the held object never are); each is moved to a free place on the
+table off the path, nearest obstacle first, an obstacle's own obstacles before it (at most
+``max_removals`` deep, then it asks). A failed step leaves the robot holding still and the run
+asks for help (``needs_help``) instead of carrying on; a stop or e-stop ends it at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult, Plan, Scene, SceneObject
+from llmhrc.core.errors import LlmhrcError, UnknownObjectError
+from llmhrc.perception.obstacles import free_place, obstacles_between
+from llmhrc.robot.base import Robot
+from llmhrc.runtime.control import RunControl, StoppedError
+from llmhrc.runtime.events import EventBus, EventKind
+from llmhrc.runtime.perceive import Perceiver
+from llmhrc.runtime.sequence import CallRecord, PlayableSkill, execute_call
+from llmhrc.skills.learned import DMP_PUBLISH
+
+MAX_REMOVALS = 3
+HELP_OPTIONS = ("teach", "retry", "skip", "abort")
+
+
+@dataclass
+class RunOutcome:
+    """How a run ended.
+
+    Attributes:
+        status: ``done`` (every step ran), ``needs_help`` (a step failed or a path stayed blocked;
+            the robot holds), ``stopped`` (stop or e-stop).
+        failure: the failed step's category, if any.
+        detail: why, for a person.
+        failed_at: (sub-task, call) of the failed step; call is None when the sub-task could not start.
+        records: every step of the plan that ran, in order.
+        removals: what Algorithm 2 moved out of the way, as text.
+    """
+
+    status: str
+    failure: Failure | None = None
+    detail: str = ""
+    failed_at: tuple[int, int | None] | None = None
+    records: list[CallRecord] = field(default_factory=list)
+    removals: list[str] = field(default_factory=list)
+
+    @property
+    def done(self) -> bool:
+        return self.status == "done"
+
+
+class _BlockedError(Exception):
+    def __init__(self, failure: Failure, detail: str) -> None:
+        super().__init__(detail)
+        self.failure = failure
+        self.detail = detail
+
+
+def reach_target(call: MotionCall) -> str | None:
+    """The object a call reaches for (``move_to_position(bowl_above)`` → ``bowl``), or None."""
+    if call.name == "move_to_position" and call.args and call.args[0] != "init":
+        name = str(call.args[0])
+        for suffix in ("_above", "_inside"):
+            name = name.removesuffix(suffix)
+        return name
+    if call.name == "close_move" and call.args:
+        return str(call.args[0])
+    return None
+
+
+class Executor:
+    """Runs plans on ``robot`` with scenes from ``perceiver``; events go to ``bus``.
+
+    Args:
+        skills: taught skills ``dmp_publish`` may play, by name.
+        control: pause / stop of this robot (attached here).
+        max_removals: how deep obstacle removal may nest before the run asks for help.
+        check_obstacles: run Algorithm 2 before each sub-task's first reach.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        perceiver: Perceiver,
+        *,
+        skills: Mapping[str, PlayableSkill] | None = None,
+        bus: EventBus | None = None,
+        control: RunControl | None = None,
+        max_removals: int = MAX_REMOVALS,
+        check_obstacles: bool = True,
+    ) -> None:
+        self.robot = robot
+        self.perceiver = perceiver
+        self.skills = dict(skills or {})
+        self.bus = bus or EventBus()
+        self.control = control or RunControl()
+        self.control.attach(robot)  # type: ignore[arg-type]
+        self.max_removals = max_removals
+        self.check_obstacles = check_obstacles
+        self.scene: Scene | None = None
+
+    # ------------------------------------------------------------------------------------------
+
+    def perceive(self) -> Scene:
+        """A fresh scene from perception (also emitted as ``perceived``)."""
+        scene = self.perceiver.scene(self.robot)
+        self.scene = scene
+        self.bus.emit(
+            EventKind.PERCEIVED,
+            detector=self.perceiver.name,
+            objects=[{"name": o.name, "class": o.cls, "position": [round(v, 3) for v in o.position]} for o in scene.objects],
+        )
+        return scene
+
+    def run(self, plan: Plan, *, start: tuple[int, int] = (0, 0)) -> RunOutcome:
+        """Run ``plan`` from sub-task ``start[0]``, call ``start[1]``; see the module docstring."""
+        out = RunOutcome("done")
+        try:
+            for i in range(start[0], len(plan.subtasks)):
+                st = plan.subtasks[i]
+                self.control.checkpoint()
+                self.bus.emit(EventKind.SUBTASK_STARTED, subtask=i, description=st.description)
+                scene = self.perceive()
+                cleared = not self.check_obstacles
+                first = start[1] if i == start[0] else 0
+                for j in range(first, len(st.calls)):
+                    call = st.calls[j]
+                    self.control.checkpoint()
+                    if call.name == DMP_PUBLISH.name and j > first:
+                        scene = self.perceive()  # a taught skill needs its target where it is now
+                    target = reach_target(call)
+                    if not cleared and target is not None and target in scene:
+                        cleared = True
+                        try:
+                            if self._clear_path(i, target, scene, 0, out):
+                                scene = self.perceive()
+                        except _BlockedError as b:
+                            return self._needs_help(out, (i, None), b.failure, b.detail)
+                    self.bus.emit(EventKind.STEP_STARTED, subtask=i, call=j, text=str(call))
+                    res = self._execute(call, scene)
+                    out.records.append(CallRecord(st.description, call, res))
+                    if not res.ok:
+                        if res.failure is Failure.STOPPED and self.control.stopped:
+                            raise StoppedError(self.control.emergency)
+                        self.bus.emit(
+                            EventKind.STEP_FAILED,
+                            subtask=i,
+                            call=j,
+                            text=str(call),
+                            failure=res.failure.value if res.failure else "",
+                            detail=res.detail,
+                        )
+                        return self._needs_help(out, (i, j), res.failure, f"{call}: {res.detail}")
+                    self.bus.emit(
+                        EventKind.STEP_SUCCEEDED,
+                        subtask=i,
+                        call=j,
+                        text=str(call),
+                        detail=res.detail,
+                        seconds=round(res.duration, 2),
+                    )
+        except StoppedError as s:
+            self._hold()
+            latency = self.control.stop_latency_ms()
+            kind = EventKind.ESTOPPED if s.emergency else EventKind.STOPPED
+            self.bus.emit(kind, latency_ms=None if latency is None else round(latency, 2))
+            out.status, out.failure, out.detail = "stopped", Failure.STOPPED, str(s)
+        return out
+
+    # ------------------------------------------------------------------------------------------
+
+    def _execute(self, call: MotionCall, scene: Scene) -> MotionResult:
+        try:
+            res = execute_call(self.robot, call, scene, self.skills)
+        except UnknownObjectError as e:  # perception does not see (or no longer sees) the object
+            return MotionResult.failed(Failure.PERCEPTION_MISS, str(e))
+        except InvalidArgumentError as e:  # an argument the robot refuses (out of range)
+            return MotionResult.failed(Failure.UNREACHABLE, str(e))
+        if not res.ok and call.name == DMP_PUBLISH.name and res.failure is not Failure.STOPPED:
+            return MotionResult.failed(Failure.DMP_FAILED, res.detail, res.duration)
+        return res
+
+    def _hold(self) -> None:
+        hold: Callable[[], None] | None = getattr(self.robot, "hold", None)
+        if hold is not None:
+            hold()
+
+    def _needs_help(
+        self, out: RunOutcome, at: tuple[int, int | None], failure: Failure | None, detail: str
+    ) -> RunOutcome:
+        self._hold()
+        out.status, out.failure, out.detail, out.failed_at = "needs_help", failure, detail, at
+        self.bus.emit(
+            EventKind.HELP_NEEDED,
+            subtask=at[0],
+            call=at[1],
+            reason=detail,
+            failure=failure.value if failure else "",
+            options=list(HELP_OPTIONS),
+        )
+        return out
+
+    def _reach_base(self, target: str, scene: Scene) -> tuple[float, float, float]:
+        reach = getattr(self.robot, "reach_base", None)
+        if reach is not None:
+            try:
+                return reach(target, scene)
+            except (InvalidArgumentError, LlmhrcError, KeyError):
+                pass
+        return self.robot.base_pose()
+
+    def _held(self) -> tuple[str, ...]:
+        held = getattr(self.robot, "held", None)
+        return (held.name,) if held is not None else ()
+
+    def _clear_path(self, subtask: int, target: str, scene: Scene, depth: int, out: RunOutcome) -> bool:
+        """Move what blocks ``target`` out of the way (Algorithm 2); True if anything was moved."""
+        base = self._reach_base(target, scene)
+        blocking = obstacles_between(scene, target, base, ignore=self._held())
+        if not blocking:
+            return False
+        if depth >= self.max_removals:
+            raise _BlockedError(
+                Failure.COLLISION,
+                f"{target} is still blocked by {', '.join(o.name for o in blocking)} after {depth} nested "
+                "removals: move them by hand or teach the sub-task",
+            )
+        self.bus.emit(
+            EventKind.OBSTACLE, subtask=subtask, target=target, obstacles=[o.name for o in blocking], depth=depth
+        )
+        for obs in blocking:
+            self._clear_path(subtask, obs.name, scene, depth + 1, out)
+            self._remove(subtask, obs, target, base, scene, out)
+            scene = self.perceive()
+        return True
+
+    def _remove(
+        self,
+        subtask: int,
+        obs: SceneObject,
+        target: str,
+        base: tuple[float, float, float],
+        scene: Scene,
+        out: RunOutcome,
+    ) -> None:
+        area = getattr(self.robot, "table_area", None)
+        place_pose = getattr(self.robot, "table_place_pose", None)
+        if area is None or place_pose is None:
+            raise _BlockedError(
+                Failure.COLLISION, f"{obs.name} blocks {target} and this robot cannot clear a path itself"
+            )
+        tgt = scene.get(target)
+        keep = [(np.asarray(base[:2], float), tgt.p[:2])]
+        spot = free_place(scene, obs, area(), keep)
+        if spot is None:
+            raise _BlockedError(Failure.COLLISION, f"{obs.name} blocks {target} and the table has no free place for it")
+        steps: list[tuple[str, Callable[[], MotionResult]]] = [
+            (f"move_to_position({obs.name})", lambda: self.robot.move_to_position(obs.name, scene)),
+            ("gripper_control(close)", lambda: self.robot.gripper_control("close")),
+            (
+                f"move_to_position(table at {spot[0]:.2f}, {spot[1]:.2f})",
+                lambda: self.robot.move_to_position(place_pose(*spot), scene),
+            ),
+            ("gripper_control(open)", lambda: self.robot.gripper_control("open")),
+        ]
+        for text, step in steps:
+            self.control.checkpoint()
+            self.bus.emit(EventKind.STEP_STARTED, subtask=subtask, call=None, text=text, removal=True)
+            res = step()
+            if not res.ok:
+                if res.failure is Failure.STOPPED and self.control.stopped:
+                    raise StoppedError(self.control.emergency)
+                self.bus.emit(
+                    EventKind.STEP_FAILED,
+                    subtask=subtask,
+                    call=None,
+                    text=text,
+                    failure=res.failure.value if res.failure else "",
+                    detail=res.detail,
+                    removal=True,
+                )
+                raise _BlockedError(
+                    res.failure or Failure.UNREACHABLE, f"clearing {obs.name} off the path: {res.detail}"
+                )
+            self.bus.emit(EventKind.STEP_SUCCEEDED, subtask=subtask, call=None, text=text, removal=True)
+        out.removals.append(f"{obs.name} → table at ({spot[0]:.2f}, {spot[1]:.2f})")

@@ -1,0 +1,793 @@
+"""A Session: one robot, its perception, the planner, the DMP library and the current run.
+
+The terminal (``llmhrc run``) and the web supervisor (``llmhrc serve``) drive the same object.
+Every request returns at once; the work (perceive + plan, run, teach) happens in one worker
+thread, which alone touches the robot, and reports through ``bus``. The flow of one command:
+
+``submit`` → perceive, plan → ``question`` (``answer`` it) or ``review`` (``edit_plan``,
+``approve``) → ``running`` (``pause`` / ``resume`` / ``stop`` / ``estop``) → ``done`` or
+``needs_help``: a step failed, or the feasibility check said the basic library cannot do the next
+sub-task. Then ``teach_start`` (teleoperate; the scripted demonstrator stands in for a person) →
+``teach_stop`` (fitted, with suggested names) → ``teach_save`` (the skills go into the library, the
+sub-task's sequence is updated in the plan) → the run resumes. ``auto_run`` (``--yes``) approves
+plans and, with the scripted demonstrator, teaches where the library falls short.
+"""
+
+from __future__ import annotations
+
+import io
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from llmhrc.core import LlmhrcError, Plan, Scene, SubTask
+from llmhrc.core.goals import Goal
+from llmhrc.core.paths import data_home
+from llmhrc.planner.ambiguity import Clarification, with_choice
+from llmhrc.planner.feasibility import Verdict, check
+from llmhrc.planner.planner import Planner, PlanResult
+from llmhrc.planner.validate import validate
+from llmhrc.robot.base import CameraFrame
+from llmhrc.robot.sim import kitchen
+from llmhrc.robot.sim.robot import SimConfig, SimHSR
+from llmhrc.robot.sim.tasks import TASKS, goal_holds
+from llmhrc.robot.sim.truth import true_scene
+from llmhrc.runtime.control import RunControl
+from llmhrc.runtime.events import EventBus, EventKind, RunLog, new_run_id
+from llmhrc.runtime.executor import Executor, RunOutcome
+from llmhrc.runtime.perceive import Perceiver, ScanPerceiver, TruthPerceiver
+from llmhrc.runtime.reference import library_skills
+from llmhrc.runtime.teach import (
+    TeachProposal,
+    fit_demonstration,
+    make_demonstrator,
+    record_demonstration,
+    save_proposal,
+    teach_task_for,
+)
+from llmhrc.skills.dmp_library import DMPLibrary
+from llmhrc.teleop.devices import BrowserTeleoperator, Teleoperator
+from llmhrc.teleop.recorder import DemonstrationError
+
+DETECTORS = ("yolo", "segmentation", "truth")
+DEMONSTRATORS = ("scripted", "browser", "keyboard")
+STATES = (
+    "idle",
+    "planning",
+    "question",
+    "review",
+    "running",
+    "paused",
+    "needs_help",
+    "teaching",
+    "teach_review",
+    "done",
+    "failed",
+    "stopped",
+    "estopped",
+)
+
+
+class SessionError(LlmhrcError):
+    """A request the session cannot take in its current state (the message says why and what to do)."""
+
+
+class PlanEditError(SessionError):
+    """A plan edit that does not parse or validate; the plan is unchanged."""
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """What a session runs on.
+
+    Attributes:
+        task: the simulated task whose scene (and goal, for its own command) to use; None: a
+            generic kitchen of ``seed``.
+        detector: ``yolo`` (default), ``segmentation`` (the simulator's masks) or ``truth``.
+        library: the DMP library file (default: the user's, see ``skills.dmp_library``).
+        runs_dir: where run logs go (default: ``<data folder>/runs``).
+        realtime: pace the simulation to the wall clock (1.0) for a person watching; 0: fast.
+        auto_run: approve plans and teach (with the scripted demonstrator) without asking.
+        demonstrator: who teaches: ``scripted``, ``browser`` or ``keyboard``.
+        render_hz: head-camera frames per simulated second for the view and the video.
+        keep_frames: keep every frame for a video (``frames``).
+    """
+
+    task: str | None = "warm_up_apple"
+    seed: int = 0
+    detector: str = "yolo"
+    weights: Path | None = None
+    library: Path | None = None
+    runs_dir: Path | None = None
+    realtime: float = 0.0
+    auto_run: bool = False
+    demonstrator: str = "scripted"
+    render_hz: float = 5.0
+    keep_frames: bool = False
+
+
+def make_perceiver(detector: str, weights: Path | None = None) -> Perceiver:
+    """The perceiver for ``detector`` (one of ``DETECTORS``)."""
+    if detector == "truth":
+        return TruthPerceiver()
+    if detector not in DETECTORS:
+        raise SessionError(f"unknown detector {detector!r}: use one of {', '.join(DETECTORS)}")
+    from llmhrc.perception.detectors import make_detector
+
+    return ScanPerceiver(make_detector(detector, weights))
+
+
+class Session:
+    """See the module docstring. ``planner``: inject one (default: the embedded model's)."""
+
+    def __init__(self, config: SessionConfig | None = None, *, planner: Planner | None = None) -> None:
+        self.config = cfg = config or SessionConfig()
+        if cfg.task is not None and cfg.task not in TASKS:
+            raise SessionError(f"unknown task {cfg.task!r}; tasks: {', '.join(TASKS)}")
+        if cfg.demonstrator not in DEMONSTRATORS:
+            raise SessionError(f"unknown demonstrator {cfg.demonstrator!r}: use one of {', '.join(DEMONSTRATORS)}")
+        self.bus = EventBus()
+        self.library = DMPLibrary.open(cfg.library)
+        self.perceiver = make_perceiver(cfg.detector, cfg.weights)
+        spec = TASKS[cfg.task].scene_spec(cfg.seed) if cfg.task else kitchen.generate(cfg.seed)
+        self.robot = SimHSR(spec, SimConfig(render_hz=cfg.render_hz))
+        self.control = RunControl(realtime=cfg.realtime)
+        self.frames: list[np.ndarray] = []
+        self._frame: np.ndarray | None = None
+        self.robot.on_frame.append(self._on_frame)
+        self._planner = planner
+        self._owns_backend = planner is None
+        self.runs_dir = cfg.runs_dir or data_home() / "runs"
+        self._lock = threading.RLock()
+        self._jobs: queue.Queue[tuple[Callable[..., None], tuple[Any, ...]] | None] = queue.Queue()
+        self._busy = False
+        self._idle = threading.Event()
+        self._idle.set()
+        self._worker = threading.Thread(target=self._work_loop, name="llmhrc-session", daemon=True)
+        self._worker.start()
+        self.state = "idle"
+        self.command = ""
+        self.run_id = ""
+        self.log: RunLog | None = None
+        self.result: PlanResult | None = None
+        self.plan: Plan | None = None
+        self.verdict: Verdict | None = None
+        self.question: Clarification | None = None
+        self.help: dict[str, Any] | None = None
+        self.outcome: RunOutcome | None = None
+        self.success: bool | None = None
+        self.reason = ""
+        self.proposal: TeachProposal | None = None
+        self._teaching: int | None = None
+        self._teleop: BrowserTeleoperator | None = None
+        self._status: dict[tuple[int, int], str] = {}
+        self._snapshots: dict[int, object] = {}
+        self._taught: set[int] = set()
+        self._resume_at: tuple[int, int] = (0, 0)
+        self._last_scene: Scene | None = None  # the latest perceived scene
+        self._plan_scene: Scene | None = None  # the scene the plan was made (and is checked) in
+        self.bus.subscribe(self._track)
+        self._start(lambda: self._on_frame(self.robot.camera_frame()))
+        self.wait(60.0)
+
+    # ------------------------------------------------------------------ planner, library
+
+    @property
+    def planner(self) -> Planner:
+        if self._planner is None:
+            from llmhrc.planner.backends import make_backend
+            from llmhrc.planner.defaults import make_planner
+
+            self._planner = make_planner(make_backend(), self._learned())
+        return self._planner
+
+    def _learned(self) -> list:
+        with DMPLibrary.open(self.library.path) as lib:
+            return [s.to_learned() for s in lib.skills()]
+
+    def _skills(self) -> dict:
+        with DMPLibrary.open(self.library.path) as lib:
+            return library_skills(lib)
+
+    # ------------------------------------------------------------------ requests
+
+    def submit(self, command: str) -> None:
+        """Perceive and plan ``command`` (then ask, or put the plan up for review, or run it)."""
+        if not command.strip():
+            raise SessionError("the command is empty: say what the robot should do")
+        with self._lock:
+            self._require_idle("a new command")
+            self._new_run(command.strip())
+            self._start(self._plan_work, self.command)
+
+    def answer(self, choice: str) -> None:
+        """Answer the planner's question with one of its choices; planning goes on."""
+        with self._lock:
+            if self.state != "question" or self.question is None:
+                raise SessionError("there is no question to answer")
+            if choice not in self.question.choices:
+                raise SessionError(f"{choice!r} is not one of {', '.join(self.question.choices)}")
+            command = with_choice(self.command, self.question, choice)
+            self.question = None
+            self._start(self._plan_work, command)
+
+    def approve(self) -> None:
+        """Run the plan under review."""
+        with self._lock:
+            if self.state not in ("review", "needs_help") or self.plan is None:
+                raise SessionError(f"no plan to run (the session is {self.state})")
+            self._start(self._run_work, self._resume_at)
+
+    def approve_anyway(self) -> None:
+        """Run the sub-task the feasibility check doubts with the basic library all the same."""
+        with self._lock:
+            if self.state != "needs_help" or self.plan is None:
+                raise SessionError("nothing is waiting for a decision")
+            self._taught.add(self._resume_at[0])
+            self._start(self._run_work, self._resume_at)
+
+    def retry(self) -> None:
+        """Run the failed step again."""
+        self.approve()
+
+    def skip(self) -> None:
+        """Go on after the failed step."""
+        with self._lock:
+            if self.state != "needs_help" or self.plan is None:
+                raise SessionError("nothing to skip: no step has failed")
+            i, j = self._resume_at
+            nxt = (i, j + 1) if j + 1 < len(self.plan.subtasks[i].calls) else (i + 1, 0)
+            self._start(self._run_work, nxt)
+
+    def pause(self) -> None:
+        with self._lock:
+            if self.state not in ("running", "teaching"):
+                raise SessionError(f"nothing to pause (the session is {self.state})")
+            self.control.pause()
+            self.state = "paused"
+            self.bus.emit(EventKind.PAUSED, sim_time=round(self.robot.time, 3))
+
+    def resume(self) -> None:
+        with self._lock:
+            if self.state != "paused":
+                raise SessionError(f"nothing to resume (the session is {self.state})")
+            self.state = "teaching" if self._teaching is not None else "running"
+            self.control.resume()
+            self.bus.emit(EventKind.RESUMED, sim_time=round(self.robot.time, 3))
+
+    def stop(self) -> None:
+        """Controlled stop: the robot holds where it is and the run ends."""
+        self.control.stop()
+
+    def estop(self) -> None:
+        """Emergency stop: hold at once; no motion until ``reset``."""
+        self.control.emergency_stop()
+        with self._lock:
+            if not self._busy:
+                self.state = "estopped"
+                self.bus.emit(EventKind.ESTOPPED, latency_ms=None)
+
+    def reset(self) -> None:
+        """Clear a stop or an e-stop; the robot may move again (the plan stays for ``approve``)."""
+        with self._lock:
+            if self._busy:
+                raise SessionError("the run is still ending; reset once it has stopped")
+            self.control.reset()
+            if self.state in ("stopped", "estopped"):
+                self.state = "review" if self.plan is not None else "idle"
+            self.bus.emit(EventKind.MESSAGE, text="stop cleared: the robot may move again")
+
+    def edit_plan(self, kind: str, subtask: int, call: int | None = None, new: str | None = None) -> dict[str, Any]:
+        """Replace or delete a step (the paper's Fig. 5 edits); the edited plan is validated.
+
+        ``new`` is one motion call as text, e.g. ``dmp_publish(open_oven_handle)``.
+        """
+        from llmhrc.planner.code import parse_code
+        from llmhrc.skills import library_with
+
+        with self._lock:
+            if self.plan is None:
+                raise PlanEditError("there is no plan to edit: submit a command first")
+            if self.state in ("running", "teaching", "planning"):
+                raise PlanEditError(f"pause the run before editing the plan (it is {self.state})")
+            if not 0 <= subtask < len(self.plan.subtasks):
+                raise PlanEditError(f"sub-task {subtask} does not exist (the plan has {len(self.plan.subtasks)})")
+            st = self.plan.subtasks[subtask]
+            calls = list(st.calls)
+            if kind not in ("replace", "delete", "insert"):
+                raise PlanEditError(f"unknown edit {kind!r}: use replace, delete or insert")
+            if kind != "insert" and (call is None or not 0 <= call < len(calls)):
+                raise PlanEditError(f"step {call} of sub-task {subtask} does not exist ({len(calls)} steps)")
+            learned = self._learned()
+            if kind in ("replace", "insert"):
+                if not new:
+                    raise PlanEditError(f"{kind} needs the new motion call, e.g. dmp_publish(open_oven_handle)")
+                try:
+                    parsed = parse_code(new, list(library_with(learned))).calls()
+                except LlmhrcError as e:
+                    raise PlanEditError(f"cannot read {new!r} as a motion call: {e}") from None
+                if len(parsed) != 1:
+                    raise PlanEditError(f"give exactly one motion call, not {len(parsed)}")
+                at = len(calls) if call is None else call
+                if kind == "replace":
+                    old = str(calls[at])
+                    calls[at] = parsed[0]
+                else:
+                    old = ""
+                    calls.insert(at, parsed[0])
+            else:
+                old = str(calls.pop(call))  # type: ignore[arg-type]
+            plan = Plan(
+                tuple(
+                    SubTask(s.description, tuple(calls)) if k == subtask else s
+                    for k, s in enumerate(self.plan.subtasks)
+                ),
+                self.plan.goal,
+            )
+            scene = self._scene()
+            problems = validate(plan, scene, learned)
+            if problems:
+                raise PlanEditError("the edited plan does not validate: " + "; ".join(problems))
+            self.plan = plan
+            self.verdict = check(plan, scene, open_doors=self._open_doors(), learned=learned)
+            self._status = {}
+            edit = {"kind": kind, "subtask": subtask, "call": call, "old": old, "new": new or ""}
+            self.bus.emit(EventKind.PLAN_EDITED, edit=edit, plan=self._plan_json(), feasible=self.verdict.feasible)
+            return self._plan_json()
+
+    # teaching ------------------------------------------------------------------------------
+
+    def teach_start(self, subtask: int | None = None, demonstrator: str | None = None) -> None:
+        """Teach sub-task ``subtask`` (default: the one that needs help) by demonstration."""
+        who = demonstrator or self.config.demonstrator
+        if who not in DEMONSTRATORS:
+            raise SessionError(f"unknown demonstrator {who!r}: use one of {', '.join(DEMONSTRATORS)}")
+        with self._lock:
+            if self.state not in ("needs_help", "review", "stopped", "done", "failed") or self.plan is None:
+                raise SessionError(f"teach when a step needs help or a plan is under review (now: {self.state})")
+            k = self._resume_at[0] if subtask is None else subtask
+            if not 0 <= k < len(self.plan.subtasks):
+                raise SessionError(f"sub-task {k} does not exist")
+            task = teach_task_for(self.plan.subtasks[k].description)
+            if task is None:
+                raise SessionError(f"'{self.plan.subtasks[k].description}' cannot be taught here")
+            self._teaching = k
+            self._teleop = BrowserTeleoperator() if who == "browser" else None
+            self._start(self._teach_work, k, who)
+
+    def teleop(self, message: str | bytes | dict) -> None:
+        """One teleoperation message from the browser (see ``teleop.devices.parse_message``)."""
+        t = self._teleop
+        if t is None or self.state not in ("teaching", "paused"):
+            raise SessionError("not teaching with the browser: start teaching first")
+        t.feed(message)
+
+    def teach_stop(self) -> dict[str, Any]:
+        """End the demonstration (browser: as its 'done'); returns the proposal once fitted."""
+        if self._teleop is not None and self.state == "teaching":
+            self._teleop.feed({"done": True})
+        self._wait_state(("teach_review", "needs_help", "failed", "stopped"), 30.0)
+        if self.proposal is None:
+            raise SessionError(f"no demonstration to save: {self.reason or 'teaching did not finish'}")
+        return self.proposal.to_dict()
+
+    def teach_save(self, names: dict[str, str] | None = None) -> dict[str, Any]:
+        """Save the taught skills (``names``: {suggested: chosen}), update the plan, resume the run."""
+        with self._lock:
+            if self.state != "teach_review" or self.proposal is None or self._teaching is None:
+                raise SessionError("nothing to save: teach a sub-task first")
+            proposal = self.proposal.renamed(names) if names else self.proposal
+            k = self._teaching
+            self._teaching = None
+            self._start(self._save_work, k, proposal)
+            return proposal.to_dict()
+
+    def teach_discard(self) -> None:
+        """Throw the demonstration away; the library is unchanged and the sub-task still needs help."""
+        if self.state in ("teaching", "paused") and self._teaching is not None:
+            self.control.stop()  # the demonstration ends unsaved
+        self.wait(30.0)
+        with self._lock:
+            self.proposal = None
+            self._teaching = None
+            self._teleop = None
+            self.control.reset()
+            self.state = "needs_help"
+            self.bus.emit(EventKind.TEACH_DISCARDED, reason="discarded by the user; nothing was saved")
+
+    def _wait_state(self, states: tuple[str, ...], timeout: float) -> None:
+        t_end = time.monotonic() + timeout
+        while self.state not in states and time.monotonic() < t_end and not self._idle.is_set():
+            time.sleep(0.02)
+        self._idle.wait(max(0.0, t_end - time.monotonic()))
+
+    # observing -----------------------------------------------------------------------------
+
+    def wait(self, timeout: float | None = None) -> str:
+        """Block until the worker is idle (a question, a review, help needed, the end); the state."""
+        self._idle.wait(timeout)
+        return self.state
+
+    def status(self) -> dict[str, Any]:
+        with self._lock:
+            return {
+                "state": self.state,
+                "command": self.command,
+                "plan": self._plan_json() if self.plan is not None else None,
+                "feasible": None if self.verdict is None else self.verdict.feasible,
+                "reason": self.reason or (self.verdict.reason if self.verdict else ""),
+                "question": None
+                if self.question is None
+                else {"question": self.question.question, "choices": list(self.question.choices)},
+                "help": self.help,
+                "teach": None if self.proposal is None else self.proposal.to_dict(),
+                "success": self.success,
+                "run": self.run_id,
+                "log": str(self.log.path) if self.log else "",
+                "sim_time": round(self.robot.time, 3),
+                "library": str(self.library.path),
+            }
+
+    def camera_jpeg(self) -> bytes | None:
+        """The latest head-camera frame (detections drawn after a scan) as JPEG."""
+        frame = self._frame
+        if frame is None:
+            return None
+        from PIL import Image
+
+        buf = io.BytesIO()
+        Image.fromarray(frame).save(buf, format="JPEG", quality=80)
+        return buf.getvalue()
+
+    def close(self) -> None:
+        self.control.stop()
+        self._jobs.put((self.robot.close, ()))  # the renderer is freed on the thread that made it
+        self._jobs.put(None)
+        self._worker.join(30.0)
+        self.library.close()
+        if self._owns_backend and self._planner is not None:
+            close = getattr(self._planner.backend, "close", None)
+            if close is not None:
+                close()
+        if self.log is not None:
+            self.log.close()
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ the worker
+
+    def _require_idle(self, what: str) -> None:
+        if self._busy:
+            raise SessionError(f"the session is {self.state}: stop it (or wait) before {what}")
+
+    def _start(self, fn: Callable[..., None], *args: Any) -> None:
+        """Queue ``fn`` on the worker thread (one thread for the session's life: the robot's
+        renderer is bound to the thread that made it)."""
+        self._require_idle("another request")
+        self._busy = True
+        self._idle.clear()
+        self._jobs.put((fn, args))
+
+    def _work_loop(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            fn, args = job
+            try:
+                fn(*args)
+            except Exception as e:  # anything unforeseen ends the run, with the robot held
+                self.robot.hold()
+                self._finish_failed(f"{type(e).__name__}: {e}")
+            finally:
+                self._busy = False
+                self._idle.set()
+
+    def _new_run(self, command: str) -> None:
+        if self.log is not None:
+            self.log.close()
+        self.run_id = new_run_id()
+        self.bus.run = self.run_id
+        self.log = RunLog(self.runs_dir, self.run_id)
+        self.bus.subscribe(self.log)
+        self.command = command
+        self.result = self.plan = self.verdict = self.question = self.help = self.outcome = None
+        self.success, self.reason, self.proposal = None, "", None
+        self._status, self._snapshots, self._taught, self._resume_at = {}, {}, set(), (0, 0)
+        if isinstance(self.perceiver, ScanPerceiver):
+            self.perceiver.reset()
+        self.control.reset()
+        self.bus.emit(
+            EventKind.RUN_STARTED,
+            command=command,
+            task=self.config.task,
+            seed=self.config.seed,
+            detector=self.config.detector,
+            library=str(self.library.path),
+        )
+
+    def _executor(self) -> Executor:
+        return Executor(self.robot, self.perceiver, skills=self._skills(), bus=self.bus, control=self.control)
+
+    def _scene(self) -> Scene:
+        """The scene plans are validated and checked in: the one perceived at planning time."""
+        for s in (self._plan_scene, self._last_scene):
+            if s is not None:
+                return s
+        return true_scene(self.robot.world)
+
+    def _open_doors(self) -> tuple[str, ...]:
+        task = TASKS.get(self.config.task or "")
+        return task.open_doors() if task else ()
+
+    def _goal(self, command: str, scene: Scene) -> Goal:
+        task = TASKS.get(self.config.task or "")
+        if task is not None and command.strip().lower() == task.command:
+            return task.goal(scene)
+        return ()
+
+    def _plan_work(self, command: str) -> None:
+        self.state = "planning"
+        t0 = time.perf_counter()
+        scene = self._executor().perceive()
+        self._last_scene = self._plan_scene = scene
+        self._annotate_scan()
+        try:
+            planner = self.planner
+            planner.learned = self._learned()
+            out = planner.plan(command, scene, self._goal(self.command, scene), self._open_doors())
+        except LlmhrcError as e:
+            self._finish_failed(str(e))
+            return
+        if isinstance(out, Clarification):
+            self.question = out
+            self.state = "question"
+            self.bus.emit(EventKind.QUESTION, question=out.question, choices=list(out.choices))
+            return
+        self.result, self.plan, self.verdict = out, out.plan, out.verdict
+        v = out.verdict
+        self.bus.emit(
+            EventKind.PLAN_READY,
+            command=out.command,
+            plan=self._plan_json(),
+            feasible=v.feasible,
+            reason=v.reason,
+            failed_at=list(v.failed_at) if v.failed_at else None,
+            seconds=round(time.perf_counter() - t0, 2),
+        )
+        self.state = "review"
+        if self.config.auto_run:
+            self._run_work((0, 0))
+
+    def _run_work(self, start: tuple[int, int]) -> None:
+        assert self.plan is not None
+        self.state = "running"
+        self.help = None
+        plan = self.plan
+        ex = self._executor()
+        i0, j0 = start
+        for k in range(i0, len(plan.subtasks)):
+            j0 = j0 if k == i0 else 0
+            if j0 == 0:
+                self._snapshots[k] = self.robot.snapshot()
+            verdict = self._verdict()
+            if verdict.failed_at is not None and verdict.failed_at[0] == k and j0 == 0 and k not in self._taught:
+                teachable = teach_task_for(plan.subtasks[k].description) is not None
+                if teachable:
+                    self._ask_help(k, None, f"the basic library cannot do this: {verdict.reason}")
+                    return
+            out = ex.run(Plan(plan.subtasks[: k + 1], plan.goal), start=(k, j0))
+            self.outcome = out
+            self._last_scene = ex.scene
+            if out.status == "stopped":
+                self.state = "estopped" if self.control.emergency else "stopped"
+                self.reason = "stopped by the user; the robot holds"
+                return
+            if out.status == "needs_help":
+                at = out.failed_at or (k, None)
+                self._resume_at = (at[0], at[1] or 0)
+                self.help = {
+                    "subtask": at[0],
+                    "call": at[1],
+                    "reason": out.detail,
+                    "options": ["teach", "retry", "skip", "abort"],
+                }
+                self.state = "needs_help"
+                self.reason = out.detail
+                self._auto_teach(at[0])
+                return
+            j0 = 0
+        self.robot.settle(0.5)
+        self._finish_done()
+
+    def _verdict(self) -> Verdict:
+        assert self.plan is not None
+        return check(self.plan, self._scene(), open_doors=self._open_doors(), learned=self._learned())
+
+    def _ask_help(self, k: int, call: int | None, reason: str) -> None:
+        self.robot.hold()
+        self._resume_at = (k, 0)
+        self.help = {"subtask": k, "call": call, "reason": reason, "options": ["teach", "run anyway", "abort"]}
+        self.reason = reason
+        self.state = "needs_help"
+        self.bus.emit(EventKind.HELP_NEEDED, subtask=k, call=call, reason=reason, options=self.help["options"])
+        self._auto_teach(k)
+
+    def _auto_teach(self, k: int) -> bool:
+        """With ``auto_run`` and the scripted demonstrator: teach sub-task ``k`` now and go on."""
+        if not (self.config.auto_run and self.config.demonstrator == "scripted"):
+            return False
+        assert self.plan is not None
+        if teach_task_for(self.plan.subtasks[k].description) is None or k in self._taught:
+            return False
+        self._teaching = k
+        self._teach_work(k, "scripted")
+        if self.state != "teach_review" or self.proposal is None:
+            return True
+        self._teaching = None
+        self._save_work(k, self.proposal)
+        return True
+
+    def _teach_work(self, k: int, who: str) -> None:
+        assert self.plan is not None
+        task = teach_task_for(self.plan.subtasks[k].description)
+        assert task is not None
+        self.state = "teaching"
+        self.proposal = None
+        self.control.reset()
+        if k in self._snapshots:  # the scene as it was before the sub-task (a person would close the door)
+            self.robot.restore(self._snapshots[k])  # type: ignore[arg-type]
+        self.bus.emit(EventKind.TEACH_STARTED, subtask=k, description=task.subtask, demonstrator=who)
+        teleop: Teleoperator = (
+            self._teleop
+            if who == "browser" and self._teleop
+            else make_demonstrator(who, self.robot, task, self.config.seed, 25.0)
+        )
+        try:
+            demo, scenes = record_demonstration(
+                self.robot,
+                teleop,
+                realtime=who != "scripted" or self.config.realtime > 0,
+                say=lambda m: self.bus.emit(EventKind.MESSAGE, text=m),
+            )
+            self.proposal = fit_demonstration(task, demo, scenes, [s.name for s in self._learned()])
+        except DemonstrationError as e:
+            self.robot.hold()
+            self._teleop = None
+            self.reason = str(e)
+            stopped = self.control.stopped
+            self.control.reset()
+            self.state = "needs_help"
+            self.bus.emit(EventKind.TEACH_DISCARDED, reason=f"{e}")
+            if stopped:
+                self.state = "needs_help"
+            return
+        self.robot.hold()
+        self.state = "teach_review"
+        self.bus.emit(EventKind.MESSAGE, text=f"demonstration fitted: save as {', '.join(self.proposal.names)}?")
+
+    def _save_work(self, k: int, proposal: TeachProposal) -> None:
+        assert self.plan is not None
+        with DMPLibrary.open(self.library.path) as lib:
+            save_proposal(lib, proposal)
+        st = self.plan.subtasks[k]
+        self.plan = replace(
+            self.plan,
+            subtasks=tuple(
+                SubTask(st.description, tuple(proposal.calls)) if i == k else s
+                for i, s in enumerate(self.plan.subtasks)
+            ),
+        )
+        self._taught.add(k)
+        self._teleop = None
+        self.proposal = None
+        self._status = {key: v for key, v in self._status.items() if key[0] != k}
+        self.bus.emit(
+            EventKind.TAUGHT,
+            subtask=k,
+            skills=proposal.names,
+            sequence=list(proposal.sequence),
+            edits=[str(e) for e in proposal.edits],
+            library=str(self.library.path),
+            plan=self._plan_json(),
+        )
+        # resume after the taught part: the demonstration left the robot where its last segment ended
+        last = max(i for i, c in enumerate(proposal.calls) if c.name == "dmp_publish")
+        if last + 1 < len(proposal.calls):
+            self._run_work((k, last + 1))
+        elif k + 1 < len(self.plan.subtasks):
+            self._run_work((k + 1, 0))
+        else:
+            self._finish_done()
+
+    def _finish_done(self) -> None:
+        assert self.plan is not None
+        goal = self.plan.goal
+        if goal:
+            ok, why = goal_holds(self.robot.world, goal)
+            self.success, self.reason = ok, why
+        else:
+            self.success, self.reason = True, ""
+        self.state = "done" if self.success else "failed"
+        self.bus.emit(EventKind.TASK_DONE, success=self.success, reason=self.reason, sim_time=round(self.robot.time, 2))
+
+    def _finish_failed(self, reason: str) -> None:
+        self.state = "failed"
+        self.reason = reason
+        self.success = False
+        self.bus.emit(EventKind.TASK_FAILED, reason=reason)
+
+    # ------------------------------------------------------------------ views
+
+    def _on_frame(self, frame: CameraFrame) -> None:
+        self._frame = frame.rgb
+        if self.config.keep_frames:
+            self.frames.append(frame.rgb)
+
+    def _annotate_scan(self) -> None:
+        last = getattr(self.perceiver, "last", None)
+        if last is None or not last.frames:
+            return
+        from PIL import Image, ImageDraw
+
+        label_of = {id(p): n for n, p in last.labelled.items()}
+        k = len(last.frames) // 2
+        im = Image.fromarray(last.frames[k].rgb)
+        d = ImageDraw.Draw(im)
+        for p in last.detections_per_frame[k]:
+            d.rectangle(p.box, outline=(255, 40, 40), width=2)
+            d.text(
+                (p.box[0] + 2, max(0, p.box[1] - 11)), f"{label_of.get(id(p), p.cls)} {p.score:.2f}", fill=(255, 255, 0)
+            )
+        self._frame = np.asarray(im)
+        if self.config.keep_frames:
+            self.frames += [self._frame] * 5
+
+    def _track(self, ev: Any) -> None:
+        """Step statuses for the plan view, from the events."""
+        d = ev.data
+        if d.get("removal") or d.get("call") is None:
+            return
+        key = (int(d["subtask"]), int(d["call"]))
+        if ev.kind is EventKind.STEP_STARTED:
+            self._status[key] = "running"
+        elif ev.kind is EventKind.STEP_SUCCEEDED:
+            self._status[key] = "ok"
+        elif ev.kind is EventKind.STEP_FAILED:
+            self._status[key] = "failed"
+
+    def _plan_json(self) -> dict[str, Any]:
+        assert self.plan is not None
+        failed_at = self.verdict.failed_at if self.verdict else None
+        subtasks = []
+        for i, st in enumerate(self.plan.subtasks):
+            calls = [{"text": str(c), "status": self._status.get((i, j), "pending")} for j, c in enumerate(st.calls)]
+            states = {c["status"] for c in calls}
+            status = (
+                "failed"
+                if "failed" in states
+                else "running"
+                if "running" in states
+                else "ok"
+                if states == {"ok"}
+                else "pending"
+            )
+            subtasks.append(
+                {
+                    "description": st.description,
+                    "status": status,
+                    "calls": calls,
+                    "infeasible": bool(failed_at and failed_at[0] == i),
+                }
+            )
+        return {"subtasks": subtasks, "goal": [str(p) for p in self.plan.goal]}
