@@ -339,34 +339,69 @@ def perceive(
 
 @app.command()
 def demo(
-    out: Annotated[Path, typer.Option(help="folder for the video and the run summary")] = Path("out/demo"),
+    out: Annotated[Path, typer.Option(help="folder for the videos and the run logs")] = Path("out/demo"),
     seed: Annotated[int, typer.Option(help="scene seed")] = 0,
-    task: Annotated[str, typer.Option(help="task id")] = "warm_up_apple",
+    detector: Annotated[str, typer.Option(help="yolo (default), segmentation or truth")] = "yolo",
+    teach: Annotated[bool, typer.Option(help="also run 'roast the apple', teaching the oven's doors")] = True,
 ) -> None:
-    """Run a whole task in simulation and write the head camera as an MP4.
+    """The whole system on the embedded defaults: "warm up the apple", then "roast the apple" with teaching.
 
-    Until the planner and runtime land this runs the paper's own motion sequence
-    for the task (default: "warm up the apple").
+    Both run from the spoken command through YOLO perception, the embedded planner and the
+    simulated HSR. "roast the apple" needs the oven's doors, which the basic library cannot move:
+    the scripted demonstrator teaches open_oven and close_oven when the run reaches them, in a
+    fresh DMP library under OUT (so the demo can be run again), and the run goes on with the
+    taught skills. Writes an MP4 of the head camera and a run log (JSON lines) per command.
     """
+    import time
+
     from llmhrc import media
-    from llmhrc.runtime.reference import run_reference_trial
+    from llmhrc.cli_run import print_event
+    from llmhrc.core import LlmhrcError
+    from llmhrc.planner.backends import make_backend
+    from llmhrc.planner.defaults import make_planner
+    from llmhrc.runtime.session import Session, SessionConfig
 
-    _check_task(task)
-    frames: list = []
-
-    def on_call(rec) -> None:
-        mark = "[green]ok[/]" if rec.result.ok else f"[red]{rec.result}[/]"
-        console.print(f"  [dim]{rec.subtask}:[/] {rec.call} {mark}")
-
-    console.print(f"[bold]{task}[/] on scene {seed}: the paper's motion sequence")
-    result = run_reference_trial(task, seed, on_call=on_call, on_frame=lambda f: frames.append(f.rgb))
-    path = media.save_video(out / f"{task}.mp4", frames)
-    (out / "summary.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n")
-    verdict = "[green]success[/]" if result.success else f"[red]failed[/]: {result.reason}"
-    console.print(
-        f"{verdict} in {result.sim_seconds:.0f} s simulated ({result.wall_seconds:.1f} s wall); video: {path}"
-    )
-    if not result.success:
+    out.mkdir(parents=True, exist_ok=True)
+    library = out / "dmp_library.sqlite"
+    for p in (library, library.with_name(library.name + "-wal"), library.with_name(library.name + "-shm")):
+        p.unlink(missing_ok=True)
+    runs = [("warm up the apple", "warm_up_apple")] + ([("roast the apple", "roast_apple")] if teach else [])
+    summary = []
+    t_all = time.perf_counter()
+    try:
+        with make_backend() as backend:
+            for command, task in runs:
+                t0 = time.perf_counter()
+                console.rule(f"[bold]{command}[/] (scene {seed}, {detector} perception, embedded planner)")
+                cfg = SessionConfig(
+                    task=task,
+                    seed=seed,
+                    detector=detector,
+                    library=library,
+                    runs_dir=out / "runs",
+                    auto_run=True,
+                    demonstrator="scripted",
+                    keep_frames=True,
+                )
+                with Session(cfg, planner=make_planner(backend)) as session:
+                    session.bus.subscribe(print_event)
+                    session.submit(command)
+                    state = session.wait()
+                    st = session.status()
+                    video = media.save_video(out / f"{task}.mp4", session.frames)
+                wall = time.perf_counter() - t0
+                verdict = "[green]success[/]" if state == "done" else f"[red]{state}[/]: {st['reason']}"
+                console.print(f"{verdict} in {st['sim_time']:.0f} s simulated, {wall:.0f} s wall")
+                console.print(f"video: {video}\nrun log: {st['log']}", highlight=False)
+                summary.append({"command": command, "state": state, "reason": st["reason"], "wall_s": round(wall, 1),
+                                "sim_s": st["sim_time"], "video": str(video), "log": st["log"]})  # fmt: skip
+    except LlmhrcError as e:
+        console.print(f"[red]error:[/] {e}")
+        raise typer.Exit(2) from None
+    total = time.perf_counter() - t_all
+    (out / "summary.json").write_text(json.dumps({"runs": summary, "wall_s": round(total, 1)}, indent=2) + "\n")
+    console.print(f"demo finished in {total:.0f} s wall; summary: {out / 'summary.json'}")
+    if any(r["state"] != "done" for r in summary):
         raise typer.Exit(1)
 
 

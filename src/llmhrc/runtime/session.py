@@ -166,6 +166,7 @@ class Session:
         self.proposal: TeachProposal | None = None
         self._teaching: int | None = None
         self._teleop: BrowserTeleoperator | None = None
+        self._lost = ""
         self._status: dict[tuple[int, int], str] = {}
         self._snapshots: dict[int, object] = {}
         self._taught: set[int] = set()
@@ -367,6 +368,13 @@ class Session:
         if t is None or self.state not in ("teaching", "paused"):
             raise SessionError("not teaching with the browser: start teaching first")
         t.feed(message)
+
+    def teleop_lost(self, why: str = "the browser disconnected") -> None:
+        """The teleoperating browser went away mid-teach: the hand stops, nothing is saved."""
+        if self._teleop is None or self._teaching is None or self.state not in ("teaching", "paused"):
+            return
+        self._lost = why
+        self.control.stop()
 
     def teach_stop(self) -> dict[str, Any]:
         """End the demonstration (browser: as its 'done'); returns the proposal once fitted."""
@@ -663,14 +671,12 @@ class Session:
             self.proposal = fit_demonstration(task, demo, scenes, [s.name for s in self._learned()])
         except DemonstrationError as e:
             self.robot.hold()
-            self._teleop = None
-            self.reason = str(e)
-            stopped = self.control.stopped
+            why = f"{self._lost}: {e}" if self._lost else str(e)
+            self._teleop, self._teaching, self._lost = None, None, ""
+            self.reason = why
             self.control.reset()
             self.state = "needs_help"
-            self.bus.emit(EventKind.TEACH_DISCARDED, reason=f"{e}")
-            if stopped:
-                self.state = "needs_help"
+            self.bus.emit(EventKind.TEACH_DISCARDED, reason=f"{why}; the library is unchanged")
             return
         self.robot.hold()
         self.state = "teach_review"

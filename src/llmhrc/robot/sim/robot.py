@@ -181,6 +181,11 @@ class SimHSR:
         """``time.perf_counter()`` of the control step that first saw ``stop_event`` (None: not yet)."""
         return self._stop_seen
 
+    def _observe_stop(self) -> None:
+        if self._stop_seen is None:
+            self._stop_seen = time.perf_counter()
+        self._hold_still()
+
     def emergency_stop(self) -> None:
         """Hold every joint where it is at the next control step and refuse motions until ``reset_stop``.
 
@@ -197,8 +202,7 @@ class SimHSR:
 
     def _advance(self) -> None:
         if self.stop_event.is_set() and self._stop_seen is None:
-            self._stop_seen = time.perf_counter()
-            self._hold_still()
+            self._observe_stop()
         if self.gaze is not None:
             self._aim_head(self.gaze)
         self.world.step(STEPS_PER_TICK)
@@ -245,7 +249,7 @@ class SimHSR:
             n = max(1, int(np.ceil(dur / CONTROL_DT)))
             for k in range(1, n + 1):
                 if self.stop_event.is_set():
-                    self._hold_still()
+                    self._observe_stop()
                     return MotionResult.failed(Failure.STOPPED, "stopped on request", self.time - t0)
                 s = k / n
                 s = s * s * (3 - 2 * s) if len(path) == 1 else s
@@ -516,7 +520,7 @@ class SimHSR:
                 self._set_arm_targets(q_next)
             for k in range(1, n + 1):
                 if self.stop_event.is_set():
-                    self._hold_still()
+                    self._observe_stop()
                     return MotionResult.failed(Failure.STOPPED, "stopped on request", self.time - t0)
                 self._set_arm_targets(q_prev + (q_next - q_prev) * (k / n))
                 self._advance()
@@ -736,6 +740,7 @@ class SimHSR:
     def gripper_control(self, command: str | float) -> MotionResult:
         """``open``, ``close`` (25 N), ``close_low`` (8 N, for fragile things) or a width in metres."""
         if self.stop_event.is_set():
+            self._observe_stop()
             return MotionResult.failed(Failure.STOPPED, "the robot is stopped: reset the stop first")
         w = self.world
         m = w.model

@@ -1,0 +1,146 @@
+"""``llmhrc eval``: the paper's task suite in simulation, Tables I and II beside the paper's figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from llmhrc.cli_planner import (
+    ApiKey,
+    BaseUrl,
+    Examples,
+    Gguf,
+    Lora,
+    MaxTokens,
+    Mode,
+    Model,
+    Shots,
+    SimilarityOpt,
+    Threads,
+    _similarity,
+)
+
+console = Console(stderr=True)
+
+
+def _tasks(text: str | None) -> tuple[str, ...]:
+    from llmhrc.robot.sim.tasks import PAPER_TASKS, TASKS
+
+    if not text:
+        return PAPER_TASKS
+    ids = tuple(t.strip() for t in text.split(",") if t.strip())
+    unknown = [t for t in ids if t not in TASKS]
+    if unknown:
+        raise typer.BadParameter(f"unknown task(s) {', '.join(unknown)}; choose from: {', '.join(TASKS)}")
+    return ids
+
+
+def eval_command(
+    tasks: Annotated[
+        str | None,
+        typer.Option(help="comma-separated task ids (`llmhrc sim tasks`); default: the paper's seven"),
+    ] = None,
+    trials: Annotated[int, typer.Option(min=1, help="trials per task, on seeds 1…N (the paper: 23)")] = 23,
+    without_hrc_trials: Annotated[
+        int,
+        typer.Option(min=0, help="Table II: trials of open_oven / open_cabinet with the basic library (paper: 1)"),
+    ] = 1,
+    detector: Annotated[
+        str, typer.Option(help="yolo (default: real detection noise), segmentation (simulator masks) or truth")
+    ] = "yolo",
+    weights: Annotated[Path | None, typer.Option(help="ONNX model for yolo (default: the shipped one)")] = None,
+    workers: Annotated[int, typer.Option(min=1, help="parallel worker processes (or Ray tasks at once)")] = 2,
+    timeout: Annotated[float, typer.Option(min=1.0, help="wall-clock limit per trial, seconds")] = 300.0,
+    out: Annotated[Path, typer.Option(help="folder for report.md, trials.csv and the plots")] = Path("out/eval"),
+    ray: Annotated[
+        str | None,
+        typer.Option(help="run the trials as Ray tasks at this address (auto, ray://host:10001) or 'local'"),
+    ] = None,
+    base_url: BaseUrl = None,
+    model: Model = None,
+    api_key: ApiKey = None,
+    gguf: Gguf = None,
+    lora: Lora = None,
+    threads: Threads = 1,
+    mode: Mode = "skills",
+    examples: Examples = None,
+    shots: Shots = None,
+    similarity: SimilarityOpt = "minilm",
+    max_tokens: MaxTokens = None,
+) -> None:
+    """Run the paper's seven tasks over randomised scenes: perception, planning, feasibility, execution.
+
+    HRC tasks use skills taught once by the scripted demonstrator on seed 0 into a fresh library.
+    Writes report.md (Tables I and II beside the paper's figures), trials.csv and plots into OUT.
+    The embedded LLM server is started once and shared by the workers.
+    """
+    from llmhrc.cli import _progress
+    from llmhrc.core import LlmhrcError
+    from llmhrc.evaluation.metrics import table_one
+    from llmhrc.evaluation.report import write_report
+    from llmhrc.evaluation.runner import EvalConfig, evaluate
+    from llmhrc.evaluation.trials import DETECTORS, TrialRecord, TrialSettings
+
+    if detector not in DETECTORS:
+        raise typer.BadParameter(f"--detector must be one of {', '.join(DETECTORS)}, not {detector!r}")
+    if mode not in ("skills", "motions"):
+        raise typer.BadParameter(f"--mode must be skills or motions, not {mode!r}")
+    if weights is not None and not weights.is_file():
+        raise typer.BadParameter(f"no ONNX model at {weights}")
+    settings = TrialSettings(
+        detector=detector,
+        weights=str(weights) if weights else None,
+        mode=mode,
+        shots=shots,
+        examples=str(examples) if examples else None,
+        similarity=_similarity(similarity),
+        max_tokens=max_tokens,
+    )
+    config = EvalConfig(
+        tasks=_tasks(tasks),
+        trials=trials,
+        without_hrc_trials=without_hrc_trials,
+        workers=workers,
+        trial_timeout_s=timeout,
+        ray=ray,
+        settings=settings,
+    )
+    provider = {"base_url": base_url, "model": model, "api_key": api_key, "gguf": gguf, "lora": lora,
+                "threads": threads}  # fmt: skip
+    tally = {"done": 0, "ok": 0}
+    try:
+        with _progress() as bar:
+            job = bar.add_task("teaching and starting the LLM", total=None)
+
+            def started(n: int) -> None:
+                bar.update(job, total=n, description="trials")
+
+            def finished(rec: TrialRecord) -> None:
+                tally["done"] += 1
+                tally["ok"] += rec.success
+                last = f"{rec.task} seed {rec.seed}: {'ok' if rec.success else rec.failure}"
+                bar.update(job, advance=1, description=f"{tally['ok']}/{tally['done']} succeeded · {last}")
+
+            result = evaluate(
+                config,
+                provider=provider,
+                keep_library=out / "taught.sqlite",
+                on_record=finished,
+                on_start=started,
+                say=lambda m: bar.console.print(m),
+            )
+    except (LlmhrcError, ValueError) as e:
+        console.print(f"[red]error:[/] {e}")
+        raise typer.Exit(2) from None
+    paths = write_report(result.records, out, result.meta)
+    total = next((r for r in table_one(result.records) if r.label == "Total"), None)
+    if total is not None:
+        r = total.rates
+        console.print(
+            f"{r.n} trials in {result.wall_s:.0f} s: executability {r.executability:.1%}, "
+            f"feasibility {r.feasibility:.1%}, success {r.success_rate:.1%}"
+        )
+    console.print(f"wrote {paths['report']} and {paths['trials']}")

@@ -1,0 +1,247 @@
+"""The runtime: events and the run log, pause / stop / e-stop, the Executor on the simulated HSR."""
+
+import dataclasses
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from llmhrc.core import Failure, MotionCall, Plan, SubTask
+from llmhrc.robot.sim import kitchen
+from llmhrc.robot.sim.robot import SimHSR
+from llmhrc.robot.sim.tasks import TASKS
+from llmhrc.robot.sim.truth import true_scene
+from llmhrc.runtime.control import RunControl, StoppedError
+from llmhrc.runtime.events import EventBus, EventKind, RunLog, read_run_log
+from llmhrc.runtime.executor import Executor, reach_target
+from llmhrc.runtime.perceive import ScanPerceiver, TruthPerceiver, carry_labels
+from llmhrc.skills.templates import paper_plan
+
+# --- events -----------------------------------------------------------------------------------
+
+
+def test_bus_fans_out_keeps_history_and_drops_a_broken_subscriber(tmp_path):
+    bus = EventBus()
+    bus.run = "r1"
+    seen = []
+    bus.subscribe(seen.append)
+
+    def broken(_ev):
+        raise ConnectionError("websocket closed")
+
+    bus.subscribe(broken)
+    log = RunLog(tmp_path, "r1")
+    bus.subscribe(log)
+    bus.emit(EventKind.RUN_STARTED, command="warm up the apple")
+    bus.emit(EventKind.STEP_FAILED, subtask=0, call=1, text="gripper_control(close)", failure="grasp missed", detail="x")
+    log.close()
+    assert [e.kind for e in seen] == [EventKind.RUN_STARTED, EventKind.STEP_FAILED]
+    assert len(bus.history()) == 2 and bus.history()[0].run == "r1"
+    rows = read_run_log(tmp_path / "r1.jsonl")
+    assert [r["kind"] for r in rows] == ["run_started", "step_failed"]
+    assert rows[0]["command"] == "warm up the apple" and rows[1]["time"] >= rows[0]["time"]
+    assert "grasp missed" in seen[1].text()
+
+
+def test_a_run_log_cut_off_mid_line_still_reads(tmp_path):
+    p = tmp_path / "r.jsonl"
+    p.write_text(json.dumps({"kind": "run_started"}) + "\n" + '{"kind": "step_sta')
+    assert [r["kind"] for r in read_run_log(p)] == ["run_started"]
+
+
+# --- control ----------------------------------------------------------------------------------
+
+
+def _reach(robot):
+    scene = true_scene(robot.world)
+    return robot.move_to_position("apple", scene)
+
+
+@pytest.fixture
+def robot():
+    with SimHSR(kitchen.generate(1, required=("apple",))) as r:
+        yield r
+
+
+def test_pause_holds_the_robot_mid_motion_and_resume_finishes_it(robot):
+    control = RunControl()
+    control.attach(robot)
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("res", _reach(robot)))
+    t0 = robot.time
+    t.start()
+    while robot.time < t0 + 0.3:
+        time.sleep(0.001)
+    control.pause()
+    time.sleep(0.05)
+    frozen_time, frozen_q = robot.time, robot.q()
+    time.sleep(0.3)
+    assert robot.time == frozen_time and np.array_equal(robot.q(), frozen_q)  # nothing advanced while paused
+    assert control.paused
+    control.resume()
+    t.join(60)
+    assert result["res"].ok, result["res"]
+
+
+def test_stop_reaches_the_robot_within_100_ms_and_the_motion_reports_it(robot):
+    control = RunControl()
+    control.attach(robot)
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("res", _reach(robot)))
+    t0 = robot.time
+    t.start()
+    while robot.time < t0 + 0.3:
+        time.sleep(0.001)
+    control.stop()
+    t.join(30)
+    assert result["res"].failure is Failure.STOPPED
+    assert control.stop_latency_ms() is not None and control.stop_latency_ms() < 100.0
+    with pytest.raises(StoppedError):
+        control.checkpoint()
+    # the robot holds: the joints barely move after the stop
+    q = robot.q()
+    robot.settle(0.5)
+    assert np.abs(robot.q() - q).max() < 0.02
+
+
+def test_emergency_stop_latches_until_reset(robot):
+    control = RunControl()
+    control.attach(robot)
+    control.emergency_stop()
+    res = _reach(robot)
+    assert res.failure is Failure.STOPPED
+    assert robot.gripper_control("close").failure is Failure.STOPPED
+    control.reset()
+    assert _reach(robot).ok
+
+
+# --- perception across a command ------------------------------------------------------------
+
+
+def test_labels_carry_over_a_moved_object_and_an_unseen_one():
+    from llmhrc.perception.pipeline import Percept
+
+    def p(cls, x, y):
+        pos = np.array([x, y, 0.8])
+        return Percept(cls, 0.9, (0, 0, 1, 1), pos, pos, (0.07, 0.07, 0.07))
+
+    known = {"cup1": p("cup", 1.0, 0.5), "cup2": p("cup", 1.0, 0.0), "apple": p("apple", 1.0, -0.5)}
+    fresh = {"cup1": p("cup", 1.0, 0.01), "cup2": p("cup", 1.1, 0.9)}  # cup2 stayed; cup1 moved; apple unseen
+    out = carry_labels(known, fresh)
+    assert out["cup2"].position[1] == pytest.approx(0.01)
+    assert out["cup1"].position[1] == pytest.approx(0.9)
+    assert out["apple"].position[1] == pytest.approx(-0.5)  # kept where it was last seen
+
+
+# --- the executor -----------------------------------------------------------------------------
+
+
+def test_reach_target_names_the_object_a_call_reaches_for():
+    assert reach_target(MotionCall("move_to_position", ("bowl_above",))) == "bowl"
+    assert reach_target(MotionCall("move_to_position", ("init",))) is None
+    assert reach_target(MotionCall("close_move", ("microwave",))) == "microwave"
+    assert reach_target(MotionCall("gripper_control", ("open",))) is None
+
+
+def _blocked_scene(seed=4):
+    """A scene with a cup standing right in front of the apple (between the robot and it)."""
+    spec = kitchen.generate(seed, required=("apple", "plate"), distractor_p=0.0)
+    apple = spec.objects["apple"]
+    cup = kitchen.Placement("cup", apple.x - 0.14, apple.y, 0.0)
+    objects = {**spec.objects, "cup": cup}
+    return dataclasses.replace(spec, objects=objects)
+
+
+def test_an_obstacle_in_front_of_the_target_is_moved_away_first():
+    bus = EventBus()
+    events = []
+    bus.subscribe(events.append)
+    with SimHSR(_blocked_scene()) as robot:
+        plan = Plan(
+            (
+                SubTask(
+                    "put the apple on the plate",
+                    tuple(
+                        MotionCall(n, a)
+                        for n, a in [
+                            ("move_to_position", ("init",)),
+                            ("move_to_position", ("apple",)),
+                            ("gripper_control", ("close_low",)),
+                            ("move_to_position", ("init",)),
+                            ("move_to_position", ("plate_above",)),
+                            ("gripper_control", ("open",)),
+                        ]
+                    ),
+                ),
+            )
+        )
+        out = Executor(robot, TruthPerceiver(), bus=bus).run(plan)
+        assert out.done, out.detail
+        obstacle = [e for e in events if e.kind is EventKind.OBSTACLE]
+        assert obstacle and obstacle[0].data["target"] == "apple" and obstacle[0].data["obstacles"] == ["cup"]
+        assert out.removals and out.removals[0].startswith("cup")
+        robot.settle(0.5)
+        scene = true_scene(robot.world)
+        apple, plate, cup = scene.get("apple"), scene.get("plate"), scene.get("cup")
+        assert np.linalg.norm(apple.p[:2] - plate.p[:2]) < 0.08  # the task itself was done
+        assert cup.p[2] > 0.7 and abs(cup.p[1] - apple.p[1]) > 0.15  # the cup stands elsewhere on the table
+
+
+def test_a_failed_step_leaves_the_robot_still_and_asks_for_help():
+    bus = EventBus()
+    events = []
+    bus.subscribe(events.append)
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        # the apple into the microwave with its door shut: the motion cannot get there
+        plan = Plan(
+            (
+                SubTask(
+                    "put the apple into the microwave",
+                    (
+                        MotionCall("move_to_position", ("apple",)),
+                        MotionCall("gripper_control", ("close_low",)),
+                        MotionCall("move_to_position", ("microwave_inside",)),
+                        MotionCall("gripper_control", ("open",)),
+                    ),
+                ),
+            )
+        )
+        out = Executor(robot, TruthPerceiver(), bus=bus).run(plan)
+        assert out.status == "needs_help" and out.failed_at == (0, 2)
+        kinds = [e.kind for e in events]
+        assert EventKind.STEP_FAILED in kinds and kinds[-1] is EventKind.HELP_NEEDED
+        assert "teach" in events[-1].data["options"]
+        assert not any(e.kind is EventKind.STEP_STARTED and e.data.get("call") == 3 for e in events)
+        q = robot.q()
+        robot.settle(1.0)
+        assert np.abs(robot.q() - q).max() < 0.02  # holds still
+
+
+def test_a_stopped_run_ends_with_the_stop_latency_in_its_event():
+    bus = EventBus()
+    events = []
+    bus.subscribe(events.append)
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        control = RunControl()
+        ex = Executor(robot, TruthPerceiver(), bus=bus, control=control)
+        plan = paper_plan("warm_up_apple", true_scene(robot.world))
+        bus.subscribe(lambda e: control.stop() if e.kind is EventKind.STEP_STARTED and e.data.get("call") == 2 else None)
+        out = ex.run(plan)
+    assert out.status == "stopped"
+    stopped = [e for e in events if e.kind is EventKind.STOPPED]
+    assert stopped and stopped[0].data["latency_ms"] is not None and stopped[0].data["latency_ms"] < 100
+
+
+def test_scan_perceiver_finds_the_apple_with_yolo():
+    from llmhrc.perception.detectors import make_detector
+
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        perceiver = ScanPerceiver(make_detector("yolo"))
+        scene = perceiver.scene(robot)
+        truth = true_scene(robot.world)
+        assert "apple" in scene and "microwave" in scene
+        assert np.linalg.norm(scene.get("apple").p - truth.get("apple").p) < 0.04
+        again = perceiver.scene(robot)
+        assert set(again.names()) >= {"apple", "microwave"}  # labels stay across scans
