@@ -35,7 +35,7 @@ def test_bus_fans_out_keeps_history_and_drops_a_broken_subscriber(tmp_path):
     log = RunLog(tmp_path, "r1")
     bus.subscribe(log)
     bus.emit(EventKind.RUN_STARTED, command="warm up the apple")
-    bus.emit(EventKind.STEP_FAILED, subtask=0, call=1, text="gripper_control(close)", failure="grasp missed", detail="x")
+    bus.emit(EventKind.STEP_FAILED, subtask=0, call=1, text="gripper_control(close)", failure="grasp missed")
     log.close()
     assert [e.kind for e in seen] == [EventKind.RUN_STARTED, EventKind.STEP_FAILED]
     assert len(bus.history()) == 2 and bus.history()[0].run == "r1"
@@ -227,7 +227,7 @@ def test_a_stopped_run_ends_with_the_stop_latency_in_its_event():
         control = RunControl()
         ex = Executor(robot, TruthPerceiver(), bus=bus, control=control)
         plan = paper_plan("warm_up_apple", true_scene(robot.world))
-        bus.subscribe(lambda e: control.stop() if e.kind is EventKind.STEP_STARTED and e.data.get("call") == 2 else None)
+        bus.subscribe(lambda e: control.stop() if e.kind is EventKind.STEP_STARTED and e.data["call"] == 2 else None)
         out = ex.run(plan)
     assert out.status == "stopped"
     stopped = [e for e in events if e.kind is EventKind.STOPPED]

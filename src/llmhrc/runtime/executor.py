@@ -115,7 +115,9 @@ class Executor:
         self.bus.emit(
             EventKind.PERCEIVED,
             detector=self.perceiver.name,
-            objects=[{"name": o.name, "class": o.cls, "position": [round(v, 3) for v in o.position]} for o in scene.objects],
+            objects=[
+                {"name": o.name, "class": o.cls, "position": [round(v, 3) for v in o.position]} for o in scene.objects
+            ],
         )
         return scene
 

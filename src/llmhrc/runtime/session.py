@@ -360,7 +360,9 @@ class Session:
                 raise SessionError(f"'{self.plan.subtasks[k].description}' cannot be taught here")
             self._teaching = k
             self._teleop = BrowserTeleoperator() if who == "browser" else None
+            self.control.reset()
             self._start(self._teach_work, k, who)
+            self.state = "teaching"  # teleop messages are taken from now on
 
     def teleop(self, message: str | bytes | dict) -> None:
         """One teleoperation message from the browser (see ``teleop.devices.parse_message``)."""
@@ -639,6 +641,7 @@ class Session:
         if teach_task_for(self.plan.subtasks[k].description) is None or k in self._taught:
             return False
         self._teaching = k
+        self.control.reset()
         self._teach_work(k, "scripted")
         if self.state != "teach_review" or self.proposal is None:
             return True
@@ -652,7 +655,6 @@ class Session:
         assert task is not None
         self.state = "teaching"
         self.proposal = None
-        self.control.reset()
         if k in self._snapshots:  # the scene as it was before the sub-task (a person would close the door)
             self.robot.restore(self._snapshots[k])  # type: ignore[arg-type]
         self.bus.emit(EventKind.TEACH_STARTED, subtask=k, description=task.subtask, demonstrator=who)

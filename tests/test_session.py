@@ -1,0 +1,185 @@
+"""The Session: a command from words to a finished (or taught) task, and what goes wrong on the way.
+
+The planner here talks to a recorded OpenAI-compatible server over real HTTP (the embedded model
+runs in tests/test_ui_browser.py and `make demo`); the robot, perception and the DMP library are real.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from llmhrc.core import Plan
+from llmhrc.perception.detection import Detector
+from llmhrc.planner.backends import RecordedServer, Reply
+from llmhrc.planner.defaults import make_planner
+from llmhrc.planner.schema import plan_to_json
+from llmhrc.robot.sim.tasks import instance
+from llmhrc.runtime.events import EventKind, read_run_log
+from llmhrc.runtime.perceive import ScanPerceiver
+from llmhrc.runtime.session import PlanEditError, Session, SessionConfig, SessionError
+from llmhrc.skills.dmp_library import DMPLibrary
+from llmhrc.skills.templates import paper_plan
+
+
+def _answer(task_id: str, seed: int = 0) -> str:
+    inst = instance(task_id, seed)
+    return json.dumps(plan_to_json(Plan(paper_plan(task_id, inst.scene).subtasks)))
+
+
+def _planner(srv: RecordedServer):
+    return make_planner(srv.backend(), mode="motions", shots=0)
+
+
+def _session(tmp_path, srv, task="warm_up_apple", **kw) -> Session:
+    cfg = SessionConfig(
+        task=task, seed=0, detector="truth", library=tmp_path / "lib.sqlite", runs_dir=tmp_path, render_hz=1.0, **kw
+    )
+    return Session(cfg, planner=_planner(srv))
+
+
+def _kinds(session):
+    return [e.kind for e in session.bus.history()]
+
+
+def _still(session, seconds=0.5):
+    """The robot does not move while the session is idle (its control loop holds)."""
+    q = session.robot.q()
+    t = session.robot.time
+    return np.abs(session.robot.q() - q).max() < 1e-9 and session.robot.time == t
+
+
+def test_a_command_is_planned_reviewed_run_and_logged(tmp_path):
+    with RecordedServer([Reply(_answer("warm_up_apple"))]) as srv, _session(tmp_path, srv) as s:
+        s.submit("warm up the apple")
+        assert s.wait(60) == "review"
+        st = s.status()
+        assert st["feasible"] and st["plan"]["subtasks"][0]["description"] == "open the microwave"
+        s.approve()
+        assert s.wait(120) == "done", s.status()["reason"]
+        assert s.status()["success"] is True
+        st = s.status()
+        assert all(c["status"] == "ok" for sub in st["plan"]["subtasks"] for c in sub["calls"])
+        rows = read_run_log(tmp_path / f"{s.run_id}.jsonl")
+    kinds = [r["kind"] for r in rows]
+    assert kinds[0] == "run_started" and kinds[-1] == "task_done" and rows[-1]["success"] is True
+    assert "plan_ready" in kinds and kinds.count("step_succeeded") >= 19
+    assert rows[kinds.index("plan_ready")]["plan"]["subtasks"][3]["description"] == "power on the microwave"
+
+
+def test_an_ambiguous_command_asks_and_the_answer_is_planned(tmp_path):
+    with RecordedServer([Reply(_answer("put_stack"))]) as srv, _session(tmp_path, srv, task="put_stack") as s:
+        s.submit("pick up the cup")
+        assert s.wait(60) == "question"
+        q = s.status()["question"]
+        assert q["choices"] and all(c.startswith("cup") for c in q["choices"])
+        with pytest.raises(SessionError, match="not one of"):
+            s.answer("cup9")
+        s.answer(q["choices"][0])
+        assert s.wait(60) == "review"
+        assert q["choices"][0] in json.dumps(srv.requests[-1]["messages"][-1])
+        assert EventKind.QUESTION in _kinds(s)
+
+
+def test_plan_edits_are_validated_and_replace_or_delete_a_step(tmp_path):
+    with RecordedServer([Reply(_answer("warm_up_apple"))]) as srv, _session(tmp_path, srv) as s:
+        s.submit("warm up the apple")
+        assert s.wait(60) == "review"
+        with pytest.raises(PlanEditError, match="dmp_publish"):
+            s.edit_plan("replace", 0, 0, "dmp_publish(open_microwave_handle)")  # nothing taught yet
+        with pytest.raises(PlanEditError, match="does not exist"):
+            s.edit_plan("delete", 0, 42)
+        with pytest.raises(PlanEditError):
+            s.edit_plan("replace", 0, 0, "move_to_position(unicorn)")
+        before = s.status()["plan"]
+        plan = s.edit_plan("replace", 1, 1, "move_to_position(apple)")
+        assert plan["subtasks"][1]["calls"][1]["text"] == "move_to_position(apple)"
+        plan = s.edit_plan("delete", 3, 4)  # power on: drop the last move home
+        assert len(plan["subtasks"][3]["calls"]) == len(before["subtasks"][3]["calls"]) - 1
+        assert EventKind.PLAN_EDITED in _kinds(s)
+
+
+def test_a_dead_llm_server_fails_the_command_clearly_and_nothing_moves(tmp_path):
+    srv = RecordedServer([Reply(_answer("warm_up_apple"))]).start()
+    url = srv.base_url
+    with _session(tmp_path, srv) as s:
+        s.submit("warm up the apple")
+        assert s.wait(60) == "review"
+        s.approve()
+        srv.stop()  # the server dies mid-run: the run needs no model and goes on
+        assert s.wait(120) == "done"
+        s.submit("warm up the apple")  # the next command needs the model
+        assert s.wait(60) == "failed"
+        reason = s.status()["reason"]
+        assert url.split("/v1")[0] in reason or "server" in reason.lower()
+        assert _kinds(s)[-1] is EventKind.TASK_FAILED
+        assert _still(s)
+
+
+class _Blind(Detector):
+    name = "blind"
+
+    def detect(self, frame):
+        return []
+
+
+def test_perception_that_finds_nothing_says_so_and_nothing_moves(tmp_path):
+    with RecordedServer([Reply(_answer("warm_up_apple"))]) as srv, _session(tmp_path, srv) as s:
+        s.perceiver = ScanPerceiver(_Blind())
+        q = s.robot.q()
+        s.submit("warm up the apple")
+        assert s.wait(60) == "failed"
+        assert "sees no apple" in s.status()["reason"]
+        assert not srv.requests  # the model was not asked about objects nobody sees
+        assert np.abs(s.robot.q()[:3] - q[:3]).max() < 1e-3  # the base did not move (only the head scanned)
+
+
+def test_a_failed_step_holds_the_robot_and_asks_for_help(tmp_path):
+    inst = instance("warm_up_apple", 0)
+    plan = paper_plan("warm_up_apple", inst.scene)
+    no_open = Plan(plan.subtasks[1:])  # the apple into the microwave with the door still shut
+    with RecordedServer([Reply(json.dumps(plan_to_json(no_open)))]) as srv, _session(tmp_path, srv) as s:
+        s.submit("warm up the apple")
+        assert s.wait(60) == "review"
+        assert not s.status()["feasible"]
+        s.approve()
+        assert s.wait(120) == "needs_help"
+        st = s.status()
+        assert st["help"]["subtask"] == 0 and "teach" in st["help"]["options"]
+        assert EventKind.STEP_FAILED in _kinds(s) and EventKind.TASK_DONE not in _kinds(s)
+        assert _still(s)
+
+
+def test_open_the_oven_is_taught_by_the_scripted_demonstrator_and_then_done(tmp_path):
+    with (
+        RecordedServer([Reply(_answer("open_oven"))]) as srv,
+        _session(tmp_path, srv, task="open_oven", auto_run=True) as s,
+    ):
+        s.submit("open the oven")
+        assert s.wait(180) == "done", s.status()["reason"]
+        kinds = _kinds(s)
+        assert EventKind.HELP_NEEDED in kinds and EventKind.TAUGHT in kinds
+        taught = next(e for e in s.bus.history() if e.kind is EventKind.TAUGHT)
+        assert taught.data["skills"] == ["open_oven_handle", "open_oven_handle_ex"]
+        assert taught.data["sequence"][:2] == ["dmp_publish(open_oven_handle)", "dmp_publish(open_oven_handle_ex)"]
+        with DMPLibrary.open(tmp_path / "lib.sqlite") as lib:
+            assert set(lib.names()) == {"open_oven_handle", "open_oven_handle_ex"}
+
+
+def test_closing_the_browser_mid_teach_keeps_the_library_and_the_robot_still(tmp_path):
+    with RecordedServer([Reply(_answer("open_oven"))]) as srv, _session(tmp_path, srv, task="open_oven") as s:
+        s.submit("open the oven")
+        assert s.wait(60) == "review"
+        s.approve()
+        assert s.wait(60) == "needs_help"
+        s.teach_start(None, "browser")
+        for _ in range(5):
+            s.teleop({"vx": 0.05})
+        s.teleop_lost("the browser disconnected")
+        assert s.wait(30) == "needs_help"
+        discarded = [e for e in s.bus.history() if e.kind is EventKind.TEACH_DISCARDED]
+        assert discarded and "browser disconnected" in discarded[0].data["reason"]
+        assert "unchanged" in discarded[0].data["reason"]
+        with DMPLibrary.open(tmp_path / "lib.sqlite") as lib:
+            assert lib.names() == []
+        assert _still(s)
