@@ -183,3 +183,24 @@ def test_closing_the_browser_mid_teach_keeps_the_library_and_the_robot_still(tmp
         with DMPLibrary.open(tmp_path / "lib.sqlite") as lib:
             assert lib.names() == []
         assert _still(s)
+
+
+def test_llmhrc_run_drives_a_session_from_the_terminal(tmp_path):
+    from typer.testing import CliRunner
+
+    from llmhrc.cli import app
+    from llmhrc.planner.skill_mode import skills_to_json
+    from llmhrc.skills.templates import SkillCall
+
+    answer = json.dumps(skills_to_json([SkillCall("open", ("microwave",))]))
+    with RecordedServer([Reply(answer)]) as srv:
+        args = ["run", "open the microwave", "--detector", "truth", "--base-url", srv.base_url]
+        args += ["--library", str(tmp_path / "lib.sqlite"), "--runs-dir", str(tmp_path), "--json"]
+        review = CliRunner().invoke(app, args)  # no --yes and no terminal: the plan is shown, nothing moves
+        assert review.exit_code == 1 and "--yes" in review.output
+        res = CliRunner().invoke(app, [*args, "--yes"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout.strip().splitlines()[-1])
+    assert doc["final"] == "done" and doc["success"] is True
+    assert "step succeeded" in res.output and "base_cycle_move" in res.output
+    assert [r["kind"] for r in read_run_log(tmp_path / f"{doc['run']}.jsonl")][-1] == "task_done"

@@ -445,6 +445,15 @@ def _register_runtime() -> None:
     app.command("run")(cli_run.run)
 
 
+def _register_eval() -> None:
+    from llmhrc import cli_eval
+
+    app.command("eval")(cli_eval.eval_command)
+
+
+_register_eval()
+
+
 _register_runtime()
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import datetime as dt
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import fields
 from pathlib import Path
@@ -287,6 +288,9 @@ def _failures_matplotlib(
         ax.bar(x, values, 0.6, bottom=bottom, label=name, color=_rgb(color))
         bottom += np.asarray(values, dtype=float)
     ax.set_xticks(x, labels, rotation=20, ha="right")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("failed trials")
     ax.set_title("Why trials failed (first cause)")
     ax.legend(loc="upper right", fontsize=8)
@@ -315,9 +319,10 @@ def _bars_pillow(
     x0, y0, x1, y1 = left, top_pad, w - 20, h - bottom_pad
     d.line((x0, y1, x1, y1), fill="black")
     d.line((x0, y0, x0, y1), fill="black")
-    for k in range(5):
-        v = top * k / 4
-        y = y1 - (y1 - y0) * k / 4
+    # counts get whole-number ticks; rates quarters
+    ticks = range(0, int(top) + 1, max(1, math.ceil(top / 5))) if stacked else [top * k / 4 for k in range(5)]
+    for v in ticks:
+        y = y1 - (y1 - y0) * v / top
         d.line((x0 - 4, y, x1, y), fill=(225, 225, 225))
         d.text((5, y - 6), f"{v:.0f}", fill="black")
     n = max(len(labels), 1)

@@ -269,16 +269,17 @@ def _llm(llm: LLMEndpoint | None, provider: dict[str, Any]) -> Iterator[tuple[LL
 # ---------------------------------------------------------------------------------------------- processes
 
 
-def _init_worker(env: dict[str, str]) -> None:
-    for k, v in env.items():
-        os.environ.setdefault(k, v)
-
-
 def _new_pool(workers: int, context: str) -> ProcessPoolExecutor:
+    """A pool of ``workers`` processes with one compute thread each.
+
+    Spawned workers inherit this process's environment and import numpy before any initializer
+    could run, so ``WORKER_ENV`` is set here, where not set already.
+    """
     import multiprocessing as mp
 
-    env = {**WORKER_ENV, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    return ProcessPoolExecutor(workers, mp_context=mp.get_context(context), initializer=_init_worker, initargs=(env,))
+    for k, v in WORKER_ENV.items():
+        os.environ.setdefault(k, v)
+    return ProcessPoolExecutor(workers, mp_context=mp.get_context(context))
 
 
 def _kill_pool(pool: ProcessPoolExecutor) -> None:

@@ -24,12 +24,17 @@ def in_triangle(point: np.ndarray, base_xy: np.ndarray, target_xy: np.ndarray) -
 
 
 def obstacles_between(
-    scene: Scene, target: str, base: tuple[float, float, float], *, ignore: tuple[str, ...] = ()
+    scene: Scene,
+    target: str,
+    base: tuple[float, float, float],
+    *,
+    ignore: tuple[str, ...] = (),
+    kinds: tuple[Kind, ...] = (Kind.GRASPABLE, Kind.CONTAINER),
 ) -> list[SceneObject]:
     """Paper Algorithm 2: the scene's movable objects inside the detection triangle, nearest first.
 
     The target itself, fixtures (appliances and their parts) and ``ignore`` (e.g. the held
-    object) are never obstacles.
+    object) are never obstacles; ``kinds`` are the kinds of object that count.
     """
     tgt = scene.get(target)
     b = np.array(base[:2], dtype=float)
@@ -42,7 +47,7 @@ def obstacles_between(
             kind = kind_of(o.cls)
         except KeyError:
             continue
-        if kind not in (Kind.GRASPABLE, Kind.CONTAINER):
+        if kind not in kinds:
             continue
         if in_triangle(o.p[:2], b, t):
             out.append(o)

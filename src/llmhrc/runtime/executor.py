@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult, Plan, Scene, SceneObject
+from llmhrc.core.catalog import Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
 from llmhrc.perception.obstacles import free_place, obstacles_between
 from llmhrc.robot.base import Robot
@@ -225,7 +226,8 @@ class Executor:
     def _clear_path(self, subtask: int, target: str, scene: Scene, depth: int, out: RunOutcome) -> bool:
         """Move what blocks ``target`` out of the way (Algorithm 2); True if anything was moved."""
         base = self._reach_base(target, scene)
-        blocking = obstacles_between(scene, target, base, ignore=self._held())
+        # only what the hand can pick up is moved; open containers are low and passed over
+        blocking = obstacles_between(scene, target, base, ignore=self._held(), kinds=(Kind.GRASPABLE,))
         if not blocking:
             return False
         if depth >= self.max_removals:
@@ -275,7 +277,10 @@ class Executor:
         for text, step in steps:
             self.control.checkpoint()
             self.bus.emit(EventKind.STEP_STARTED, subtask=subtask, call=None, text=text, removal=True)
-            res = step()
+            try:
+                res = step()
+            except (InvalidArgumentError, UnknownObjectError) as e:
+                res = MotionResult.failed(Failure.UNREACHABLE, str(e))
             if not res.ok:
                 if res.failure is Failure.STOPPED and self.control.stopped:
                     raise StoppedError(self.control.emergency)

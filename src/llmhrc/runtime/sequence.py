@@ -105,6 +105,8 @@ def _dmp_publish(robot: Robot, call: MotionCall, scene: Scene, skills: Mapping[s
             Failure.UNREACHABLE, f"{call}: the skill is relative to {skill.target!r}, which the scene does not hold"
         )
     traj = skill_trajectory(skill, robot.end_effector_pose(), scene)
+    if hasattr(robot, "gaze"):  # the head watches what the skill works on
+        robot.gaze = scene.get(skill.target).p
     res = robot.follow(traj, skill.target)
     if res.ok:
         return MotionResult.success(f"played {name}", res.duration)
