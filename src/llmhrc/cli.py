@@ -440,9 +440,10 @@ _register_dmp()
 
 
 def _register_runtime() -> None:
-    from llmhrc import cli_run
+    from llmhrc import cli_run, cli_serve
 
     app.command("run")(cli_run.run)
+    app.command("serve")(cli_serve.serve)
 
 
 def _register_eval() -> None:

@@ -67,8 +67,9 @@ def serve(
     try:
         app = create_app(session, secret)
         shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
-        console.print(f"supervisor: [bold]http://{_url_host(shown)}:{port}/?token={secret}[/]", highlight=False)
-        console.print(f"API docs:   http://{_url_host(shown)}:{port}/docs (Authorize with the token)", highlight=False)
+        base = f"http://{_url_host(shown)}:{port}"
+        console.print(f"supervisor: [bold]{base}/?token={secret}[/]", highlight=False, soft_wrap=True)
+        console.print(f"API docs:   {base}/docs (Authorize with the token)", highlight=False, soft_wrap=True)
         uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         session.close()

@@ -204,6 +204,8 @@ class Session:
             raise SessionError("the command is empty: say what the robot should do")
         with self._lock:
             self._require_idle("a new command")
+            if self.control.emergency:
+                raise SessionError("the emergency stop is engaged: reset it (after checking the robot) first")
             self._new_run(command.strip())
             self._start(self._plan_work, self.command)
 
@@ -400,16 +402,21 @@ class Session:
 
     def teach_discard(self) -> None:
         """Throw the demonstration away; the library is unchanged and the sub-task still needs help."""
-        if self.state in ("teaching", "paused") and self._teaching is not None:
-            self.control.stop()  # the demonstration ends unsaved
+        recording = self.state in ("teaching", "paused") and self._teaching is not None
+        if recording:
+            self._lost = "discarded by the user"
+            self.control.stop()  # the demonstration ends unsaved (and says so)
         self.wait(30.0)
         with self._lock:
+            had_proposal = self.proposal is not None
             self.proposal = None
             self._teaching = None
             self._teleop = None
+            self._lost = ""
             self.control.reset()
             self.state = "needs_help"
-            self.bus.emit(EventKind.TEACH_DISCARDED, reason="discarded by the user; nothing was saved")
+            if had_proposal and not recording:
+                self.bus.emit(EventKind.TEACH_DISCARDED, reason="discarded by the user; the library is unchanged")
 
     def _wait_state(self, states: tuple[str, ...], timeout: float) -> None:
         t_end = time.monotonic() + timeout
@@ -437,6 +444,7 @@ class Session:
                 else {"question": self.question.question, "choices": list(self.question.choices)},
                 "help": self.help,
                 "teach": None if self.proposal is None else self.proposal.to_dict(),
+                "teaching": self._teaching,
                 "success": self.success,
                 "run": self.run_id,
                 "log": str(self.log.path) if self.log else "",
@@ -699,6 +707,8 @@ class Session:
         self._taught.add(k)
         self._teleop = None
         self.proposal = None
+        self.verdict = self._verdict()  # with the taught skills
+        self.reason = ""
         self._status = {key: v for key, v in self._status.items() if key[0] != k}
         self.bus.emit(
             EventKind.TAUGHT,
@@ -796,6 +806,7 @@ class Session:
                     "status": status,
                     "calls": calls,
                     "infeasible": bool(failed_at and failed_at[0] == i),
+                    "teachable": teach_task_for(st.description) is not None,
                 }
             )
         return {"subtasks": subtasks, "goal": [str(p) for p in self.plan.goal]}

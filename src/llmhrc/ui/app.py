@@ -46,6 +46,7 @@ PAGE_HEADERS = {
     "X-Content-Type-Options": "nosniff",
 }
 NO_STORE = {"Cache-Control": "no-store"}
+WS_QUEUE_LIMIT = 10_000  # events waiting for one websocket client
 FAVICON = (
     "data:image/svg+xml,%3Csvg xmlns='http://www.w3.org/2000/svg' viewBox='0 0 16 16'%3E%3Ccircle cx='8' cy='8' "
     "r='7' fill='%232563eb'/%3E%3C/svg%3E"
@@ -70,6 +71,7 @@ class SupervisedSession(Protocol):
     def reset(self) -> None: ...
     def teach_start(self, subtask: int | None, demonstrator: str) -> None: ...
     def teleop(self, message: str | dict[str, Any]) -> None: ...
+    def teleop_lost(self, why: str = ...) -> None: ...
     def teach_stop(self) -> dict[str, Any]: ...
     def teach_save(self, names: dict[str, str] | None = None) -> dict[str, Any]: ...
     def teach_discard(self) -> None: ...
@@ -174,6 +176,9 @@ async def _session_error(request: Request, exc: Exception) -> JSONResponse:
 # --- the app --------------------------------------------------------------------------------------
 
 
+NO_TELEMETRY = {"tracing": False, "metrics": False, "logs": False, "operation_spans": False, "auto_configure": False}
+
+
 def create_app(session: SupervisedSession, token: str) -> FastAPI:
     """The supervisor for ``session``; every API call and the websocket need ``token``."""
     plots = _PlotCache()
@@ -184,6 +189,8 @@ def create_app(session: SupervisedSession, token: str) -> FastAPI:
         plots.close()
 
     app = FastAPI(
+        # no OpenTelemetry spans, metrics or exporters, whatever the environment says: nothing leaves the machine
+        telemetry=NO_TELEMETRY,
         title="llmhrc supervisor",
         version=_version(),
         summary="Command, watch and teach the robot: the JSON API behind the web page.",
@@ -250,15 +257,15 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
         session.skip()
         return session.status()
 
-    for verb, doc in (
-        ("pause", "Pause the run: the robot holds where it is, mid-motion included."),
-        ("resume", "Resume a paused run."),
-        ("stop", "Controlled stop: the run ends and the robot holds; a new command may follow."),
-        ("estop", "Emergency stop: actuation is cut at once and every motion is refused until reset."),
-        ("reset", "Clear a stop or an e-stop and forget the run, so that a new command can start."),
+    for verb, summary, doc in (
+        ("pause", "Pause", "Pause the run (or a demonstration): the robot holds where it is, mid-motion included."),
+        ("resume", "Resume", "Resume a paused run or demonstration."),
+        ("stop", "Stop", "Controlled stop: the run ends and the robot holds; a new command may follow."),
+        ("estop", "Emergency stop", "Emergency stop: actuation is cut at once; every motion is refused until reset."),
+        ("reset", "Reset", "Clear a stop or an e-stop, so that the robot may move again."),
     ):
         api.add_api_route(
-            f"/{verb}", _control(session, verb), methods=["POST"], tags=["control"], summary=verb, description=doc
+            f"/{verb}", _control(session, verb), methods=["POST"], tags=["control"], summary=summary, description=doc
         )
 
     @api.get("/plan", tags=["plan"])
@@ -339,11 +346,9 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
 
 
 def _control(session: SupervisedSession, verb: str) -> Callable[[], Any]:
-    method = getattr(session, verb)
-
     async def control() -> dict[str, Any]:
-        # run on the event loop, not in the thread pool: a stop must not queue behind slow requests
-        method()
+        # on the event loop, not in the thread pool: a stop must not queue behind slow requests
+        getattr(session, verb)()
         return await run_in_threadpool(session.status)
 
     control.__name__ = verb
@@ -452,25 +457,38 @@ def _add_docs(app: FastAPI) -> None:
 def _add_websocket(app: FastAPI, session: SupervisedSession) -> None:
     @app.websocket("/ws")
     async def events(ws: WebSocket) -> None:
-        """The bus history, then every event live; ``{"type": "teleop", ...}`` messages drive the robot."""
+        """The bus history, then every event live; ``{"type": "teleop", ...}`` messages drive the robot.
+
+        A connection that drove the robot and then drops ends the demonstration (``teleop_lost``): the hand
+        stops and nothing is saved.
+        """
         await ws.accept()
         loop = asyncio.get_running_loop()
         queue: asyncio.Queue[Event] = asyncio.Queue()
 
+        def put(ev: Event) -> None:
+            if queue.qsize() < WS_QUEUE_LIMIT:  # a client that stopped reading misses events; the robot never waits
+                queue.put_nowait(ev)
+
         def on_event(ev: Event) -> None:  # on the producer's thread
-            loop.call_soon_threadsafe(queue.put_nowait, ev)
+            loop.call_soon_threadsafe(put, ev)
 
         unsubscribe = session.bus.subscribe(on_event)
         sender = asyncio.create_task(_send_events(ws, session.bus.history(), queue))
+        drove = False
         try:
             while True:
-                reply = await _handle_message(session, await ws.receive_text())
+                reply, teleop = await _handle_message(session, await ws.receive_text())
+                drove |= teleop
                 if reply is not None:
                     await ws.send_text(json.dumps(reply))
         except WebSocketDisconnect:
             pass
         finally:
             unsubscribe()
+            if drove:  # called right here, not awaited: the task may be being cancelled (a server shutdown)
+                with contextlib.suppress(LlmhrcError):
+                    session.teleop_lost("the browser that was teleoperating disconnected")
             sender.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await sender
@@ -493,21 +511,25 @@ def _event_json(ev: Event) -> str:
     return json.dumps(ev.to_dict(), default=str)
 
 
-async def _handle_message(session: SupervisedSession, text: str) -> dict[str, Any] | None:
-    """Act on one message from the page; returns a reply for it, or None."""
+async def _handle_message(session: SupervisedSession, text: str) -> tuple[dict[str, Any] | None, bool]:
+    """Act on one message from the page; returns the reply for it (or None) and whether it drove the robot."""
     try:
         data = json.loads(text)
     except json.JSONDecodeError:
-        return {"kind": "error", "detail": 'a websocket message must be JSON, e.g. {"type": "teleop", "vx": 0.05}'}
+        return _ws_error('a websocket message must be JSON, e.g. {"type": "teleop", "vx": 0.05}'), False
     if not isinstance(data, dict) or "type" not in data:
-        return {"kind": "error", "detail": 'a websocket message must be an object with a "type" (teleop or ping)'}
+        return _ws_error('a websocket message must be an object with a "type" (teleop or ping)'), False
     kind = data.pop("type")
     if kind == "ping":
-        return {"kind": "pong"}
+        return {"kind": "pong"}, False
     if kind != "teleop":
-        return {"kind": "error", "detail": f"unknown websocket message type {kind!r}; use teleop or ping"}
+        return _ws_error(f"unknown websocket message type {kind!r}; use teleop or ping"), False
     try:
         await run_in_threadpool(session.teleop, data)
     except (LlmhrcError, ValueError) as e:
-        return {"kind": "error", "detail": _message(e)}
-    return None
+        return _ws_error(_message(e)), False
+    return None, True
+
+
+def _ws_error(detail: str) -> dict[str, Any]:
+    return {"kind": "error", "detail": detail}

@@ -7,8 +7,9 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const BUSY = ["planning", "running", "paused", "teaching"]; // the session's worker is at work: the robot may move
-const TEACHABLE = ["needs_help", "paused", "failed", "stopped", "done", "teaching", "teach_review"];
+const BUSY = ["planning", "running", "paused", "teaching"]; // the session's worker is at work
+const MOVING = ["running", "paused", "teaching"]; // the robot may move: stop applies
+const TEACHABLE = ["needs_help", "paused", "failed", "stopped", "teaching", "teach_review"];
 const EDITABLE = ["review", "needs_help", "paused", "stopped"];
 const CAMERA_PERIOD_MS = 250; // 4 frames a second at most
 const TELEOP_PERIOD_MS = 66; // 15 messages a second while the hand moves (the server stops it after 0.5 s of silence)
@@ -22,9 +23,10 @@ const ui = {
   status: null,
   statusTimer: null,
   eventCount: 0,
-  editing: null, // [subtask, call] being replaced
+  editing: null, // [subtask, call] being replaced; [subtask, null]: a call being added
   gripperClosed: false,
   teaching: false, // a demonstration is being recorded (it may be paused)
+  seenRun: new Set(), // runs whose first scan has been told in the chat
 };
 
 // ---------------------------------------------------------------------------------------- token
@@ -149,6 +151,7 @@ function setConn(up) {
 }
 
 function clearLogs() {
+  ui.seenRun.clear();
   $("chat-log").replaceChildren();
   $("event-log").replaceChildren();
   ui.eventCount = 0;
@@ -193,8 +196,11 @@ function chatFor(ev) {
     case "run_started":
       if (ev.command) say("user", ev.command);
       break;
-    case "perceived":
-      if (ev.objects) say("info", `I see ${ev.objects.map((o) => o.name || o).join(", ") || "nothing"}.`);
+    case "perceived": // the scan for planning; the executor's fresh scans go to the event log only
+      if (ev.objects && !ui.seenRun.has(ev.run)) {
+        ui.seenRun.add(ev.run);
+        say("info", `I see ${ev.objects.map((o) => o.name || o).join(", ") || "nothing"}.`);
+      }
       break;
     case "question":
       say("question", `${ev.question} (${(ev.choices || []).join(", ")})`);
@@ -236,8 +242,9 @@ function chatFor(ev) {
     case "task_failed":
       say("fail", `Task failed: ${ev.reason || ev.failure || ""}`);
       break;
-    case "message":
-      say("info", ev.text || "");
+    case "message": // while teaching, the session's running commentary goes to the teach panel
+      if (ui.teaching) $("teach-status").textContent = ev.text || "";
+      else say("info", ev.text || "");
       break;
     default:
       break;
@@ -298,10 +305,11 @@ function render(st) {
   badge.className = `state state-${state}`;
   badge.dataset.state = state;
   const simTime = st.sim_time ?? st.time;
+  if (st.library) $("skills-path").textContent = st.library;
   $("sim-time").textContent = typeof simTime === "number" ? `t = ${simTime.toFixed(1)} s` : "";
-  $("btn-pause").disabled = state !== "running";
+  $("btn-pause").disabled = state !== "running" && state !== "teaching";
   $("btn-resume").disabled = state !== "paused";
-  $("btn-stop").disabled = !BUSY.includes(state);
+  $("btn-stop").disabled = !MOVING.includes(state);
   $("btn-reset").disabled = BUSY.includes(state);
   $("btn-estop").classList.toggle("latched", state === "estopped");
   setBanner(state === "estopped" ? "Emergency stop: actuation is cut. Press Reset when it is safe to move again." : "");
@@ -332,8 +340,10 @@ function renderChat(st) {
     ? "Answer the question (or click a choice)"
     : st.state === "estopped"
       ? "Emergency stop: press Reset first"
-      : busy
-        ? `The robot is ${st.state.replace("_", " ")}…`
+      : st.state === "teach_review"
+        ? "Save or discard the demonstration first"
+        : busy
+          ? `The robot is ${st.state.replace("_", " ")}…`
         : "Tell the robot what to do, e.g. warm up the apple";
 }
 
@@ -662,7 +672,10 @@ window.addEventListener("keydown", (e) => {
     sendTeleop({ done: true });
   }
 });
-window.addEventListener("keyup", (e) => teleop.keys.delete(e.key.toLowerCase()));
+window.addEventListener("keyup", (e) => {
+  teleop.keys.delete(e.key.toLowerCase());
+  if (teleop.active && e.key === " " && !typingInField(e)) e.preventDefault(); // no click on a focused button
+});
 window.addEventListener("blur", () => teleop.keys.clear());
 
 function speeds() {
