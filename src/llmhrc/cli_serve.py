@@ -9,6 +9,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads
+
 console = Console(stderr=True)
 DETECTORS = ("yolo", "segmentation", "truth")
 
@@ -31,6 +33,12 @@ def serve(
     token: Annotated[
         str | None, typer.Option(help="the access token (default: LLMHRC_TOKEN, else a new random one)")
     ] = None,
+    base_url: BaseUrl = None,
+    model: Model = None,
+    api_key: ApiKey = None,
+    gguf: Gguf = None,
+    lora: Lora = None,
+    threads: Threads = 2,
 ) -> None:
     """Serve the web supervisor: chat, plan tree, head camera, pause / stop / e-stop, teaching, the skill library.
 
@@ -59,9 +67,19 @@ def serve(
     from llmhrc.ui import create_app
 
     console.print(f"starting the session: task {task}, scene {seed}, detector {detector} …")
+    from llmhrc.planner.backends import make_backend
+    from llmhrc.planner.defaults import make_planner
+
     try:
-        session = Session(SessionConfig(task=task, seed=seed, detector=detector, library=library, realtime=realtime))
+        backend = make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
+    except (LlmhrcError, ValueError) as e:
+        console.print(f"[red]cannot start the planner:[/] {e}", highlight=False)
+        raise typer.Exit(1) from None
+    try:
+        cfg = SessionConfig(task=task, seed=seed, detector=detector, library=library, realtime=realtime)
+        session = Session(cfg, planner=make_planner(backend))
     except LlmhrcError as e:
+        backend.close()
         console.print(f"[red]cannot start the session:[/] {e}", highlight=False)
         raise typer.Exit(1) from None
     try:
@@ -73,6 +91,7 @@ def serve(
         uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         session.close()
+        backend.close()
 
 
 def _check_task(task: str) -> None:
