@@ -65,7 +65,8 @@ def robot():
         yield r
 
 
-def test_pause_holds_the_robot_mid_motion_and_resume_finishes_it(robot):
+def _reaching(robot):
+    """A reach running in another thread, 0.3 s of robot time under way: (control, thread, result)."""
     control = RunControl()
     control.attach(robot)
     result = {}
@@ -74,6 +75,11 @@ def test_pause_holds_the_robot_mid_motion_and_resume_finishes_it(robot):
     t.start()
     while robot.time < t0 + 0.3:
         time.sleep(0.001)
+    return control, t, result
+
+
+def test_pause_holds_the_robot_mid_motion_and_resume_finishes_it(robot):
+    control, t, result = _reaching(robot)
     control.pause()
     time.sleep(0.05)
     frozen_time, frozen_q = robot.time, robot.q()
@@ -86,14 +92,7 @@ def test_pause_holds_the_robot_mid_motion_and_resume_finishes_it(robot):
 
 
 def test_stop_reaches_the_robot_within_100_ms_and_the_motion_reports_it(robot):
-    control = RunControl()
-    control.attach(robot)
-    result = {}
-    t = threading.Thread(target=lambda: result.setdefault("res", _reach(robot)))
-    t0 = robot.time
-    t.start()
-    while robot.time < t0 + 0.3:
-        time.sleep(0.001)
+    control, t, result = _reaching(robot)
     control.stop()
     t.join(30)
     assert result["res"].failure is Failure.STOPPED
