@@ -8,9 +8,9 @@ from llmhrc.core import Scene, SceneObject
 from llmhrc.core.catalog import Kind, kind_of
 
 
-def in_triangle(point: np.ndarray, base_xy: np.ndarray, target_xy: np.ndarray) -> bool:
+def in_triangle(point: np.ndarray, base_xy: np.ndarray, target_xy: np.ndarray, short_of: float = 0.0) -> bool:
     """Is ``point`` (xy) inside the equilateral triangle with a vertex at the base and its
-    opposite side's midpoint at the target?"""
+    opposite side's midpoint at the target (and at least ``short_of`` nearer the base than it)?"""
     axis = target_xy - base_xy
     h = float(np.linalg.norm(axis))
     if h < 1e-9:
@@ -20,7 +20,7 @@ def in_triangle(point: np.ndarray, base_xy: np.ndarray, target_xy: np.ndarray) -
     t = float(rel @ a)
     side = abs(float(rel @ np.array([-a[1], a[0]])))
     # the half-width grows from 0 at the vertex to h/sqrt(3) at the target side
-    return 0.0 <= t <= h and side <= t / np.sqrt(3.0)
+    return 0.0 <= t <= h - short_of and side <= t / np.sqrt(3.0)
 
 
 def obstacles_between(
@@ -30,11 +30,14 @@ def obstacles_between(
     *,
     ignore: tuple[str, ...] = (),
     kinds: tuple[Kind, ...] = (Kind.GRASPABLE, Kind.CONTAINER),
+    short_of: float = 0.0,
 ) -> list[SceneObject]:
     """Paper Algorithm 2: the scene's movable objects inside the detection triangle, nearest first.
 
     The target itself, fixtures (appliances and their parts) and ``ignore`` (e.g. the held
-    object) are never obstacles; ``kinds`` are the kinds of object that count.
+    object) are never obstacles; ``kinds`` are the kinds of object that count; ``short_of``
+    leaves out what stands beside the target rather than in front of it (less than that much
+    nearer the base).
     """
     tgt = scene.get(target)
     b = np.array(base[:2], dtype=float)
@@ -49,7 +52,7 @@ def obstacles_between(
             continue
         if kind not in kinds:
             continue
-        if in_triangle(o.p[:2], b, t):
+        if in_triangle(o.p[:2], b, t, short_of):
             out.append(o)
     return sorted(out, key=lambda o: float(np.linalg.norm(o.p[:2] - b)))
 

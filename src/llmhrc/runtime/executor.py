@@ -28,6 +28,9 @@ from llmhrc.runtime.sequence import CallRecord, PlayableSkill, execute_call
 from llmhrc.skills.learned import DMP_PUBLISH
 
 MAX_REMOVALS = 3
+# an object must stand this much nearer the base than the target to be in the way: neighbours on
+# the table beside the target are inside the paper's triangle but not on the hand's path
+OBSTACLE_SHORT_OF = 0.08
 HELP_OPTIONS = ("teach", "retry", "skip", "abort")
 
 
@@ -106,6 +109,7 @@ class Executor:
         self.max_removals = max_removals
         self.check_obstacles = check_obstacles
         self.scene: Scene | None = None
+        self._upcoming: list[str] = []
 
     # ------------------------------------------------------------------------------------------
 
@@ -136,6 +140,7 @@ class Executor:
                 for j in range(first, len(st.calls)):
                     call = st.calls[j]
                     self.control.checkpoint()
+                    self._upcoming = _targets_after(plan, i, j)
                     if call.name == DMP_PUBLISH.name and j > first:
                         scene = self.perceive()  # a taught skill needs its target where it is now
                     target = reach_target(call)
@@ -227,7 +232,9 @@ class Executor:
         """Move what blocks ``target`` out of the way (Algorithm 2); True if anything was moved."""
         base = self._reach_base(target, scene)
         # only what the hand can pick up is moved; open containers are low and passed over
-        blocking = obstacles_between(scene, target, base, ignore=self._held(), kinds=(Kind.GRASPABLE,))
+        blocking = obstacles_between(
+            scene, target, base, ignore=self._held(), kinds=(Kind.GRASPABLE,), short_of=OBSTACLE_SHORT_OF
+        )
         if not blocking:
             return False
         if depth >= self.max_removals:
@@ -260,8 +267,10 @@ class Executor:
             raise _BlockedError(
                 Failure.COLLISION, f"{obs.name} blocks {target} and this robot cannot clear a path itself"
             )
-        tgt = scene.get(target)
-        keep = [(np.asarray(base[:2], float), tgt.p[:2])]
+        keep = [(np.asarray(base[:2], float), scene.get(target).p[:2])]
+        for later in self._upcoming:  # and every path the rest of the plan reaches along
+            if later in scene and later != obs.name:
+                keep.append((np.asarray(self._reach_base(later, scene)[:2], float), scene.get(later).p[:2]))
         spot = free_place(scene, obs, area(), keep)
         if spot is None:
             raise _BlockedError(Failure.COLLISION, f"{obs.name} blocks {target} and the table has no free place for it")
@@ -298,3 +307,15 @@ class Executor:
                 )
             self.bus.emit(EventKind.STEP_SUCCEEDED, subtask=subtask, call=None, text=text, removal=True)
         out.removals.append(f"{obs.name} → table at ({spot[0]:.2f}, {spot[1]:.2f})")
+
+
+def _targets_after(plan: Plan, subtask: int, call: int) -> list[str]:
+    """The objects the plan reaches for from (subtask, call) on, in order, each once."""
+    out: list[str] = []
+    for i in range(subtask, len(plan.subtasks)):
+        calls = plan.subtasks[i].calls[call if i == subtask else 0 :]
+        for c in calls:
+            t = reach_target(c)
+            if t is not None and t not in out:
+                out.append(t)
+    return out
