@@ -164,3 +164,115 @@ def test_a_handle_is_placed_on_its_bar_not_on_the_centre_of_a_box_widened_by_its
     depth[205:210, 312:330] = 0.97  # a post seen from the side widens the box to the right
     u, v, d = bar_front(depth, (300, 200, 330, 300), intrinsics())
     assert abs(u - 306) <= 1.5 and abs(v - 250) <= 2 and d == pytest.approx(0.955)
+
+
+# --- appliance poses from a fit of their box model ------------------------------------------
+
+
+def _pose_errors(scene, truth, names):
+    out = {}
+    for n in names:
+        o, t = scene.get(n), truth.get(n)
+        yaw = abs((o.yaw - t.yaw + np.pi) % (2 * np.pi) - np.pi)
+        out[n] = (float(np.linalg.norm(o.p - t.p)), float(yaw))
+    return out
+
+
+def test_the_box_model_matches_the_kitchen_an_appliance_is_built_from():
+    from llmhrc.core.catalog import APPLIANCES
+    from llmhrc.perception.geometry import appliance_model, body_view, model_residuals
+
+    # the model mirrors the catalog as kitchen.py builds it: at the true pose and door angle its
+    # faces explain the depth points of body and door, and (its cylinders as boxes, the knob's
+    # bar left out) nearly all of the handle's and knob's
+    spec = replace(kitchen.generate(1), door_angles={"microwave": 0.7, "oven": 0.5})
+    with SimHSR(spec) as robot:
+        truth = true_scene(robot.world)
+        for a in APPLIANCES:
+            robot.look_at(truth.get(a).p + np.array([0.0, 0.0, 0.15]))
+            frame = robot.camera_frame(segmentation=True)
+            dets = {d.cls: d for d in SegmentationDetector().detect(frame)}
+            o = truth.get(a)
+            pose, door = np.array([*o.p, o.yaw]), np.array([robot.world.joint(f"{a}_door")])
+            with_parts = dets[a].mask.copy()
+            for part in (f"{a}_handle", f"{a}_knob"):
+                if part in dets:
+                    with_parts |= dets[part].mask
+            for mask, tol, share in ((dets[a].mask, 0.002, 0.999), (with_parts, 0.006, 0.97)):
+                view, _, _ = body_view(a, frame.depth, frame.K, frame.T_cw, dets[a].box, mask, sample=3000)
+                r, _ = model_residuals(appliance_model(a), view.points, view.cam, pose[None], door)
+                assert np.mean(np.abs(r) < tol) > share, a
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_appliance_poses_and_parts_are_within_grasping_targets_with_doors_open(seed):
+    from llmhrc.robot.sim.tasks import TASKS
+
+    spec = TASKS["warm_up_apple"].scene_spec(seed)
+    spec = replace(spec, door_angles={"microwave": 1.2, "oven": 0.8})  # the cabinet's latch holds it shut
+    with SimHSR(spec) as robot:
+        scene = scan_scene(robot, SegmentationDetector()).scene
+        truth = true_scene(robot.world)
+    errs = _pose_errors(scene, truth, ["microwave", "oven", "cabinet"])
+    for name, (pos, yaw) in errs.items():
+        assert pos < 0.015 and yaw < 0.03, (name, pos, yaw)
+    for part in ("microwave_handle", "microwave_knob", "oven_handle", "oven_knob", "cabinet_handle"):
+        assert np.linalg.norm(scene.get(part).p - truth.get(part).p) < 0.015, part
+        assert scene.get(part).yaw == pytest.approx(scene.get(part.rsplit("_", 1)[0]).yaw)
+
+
+def test_a_scan_perceiver_keeps_the_appliance_and_rereads_its_handle_after_the_door_opens():
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.perceive import ScanPerceiver
+
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        perceiver = ScanPerceiver(make_detector("yolo"))
+        before = perceiver.scene(robot)
+        w = robot.world
+        q = w.model.jnt_qposadr[w.model.joint("microwave_door").id]
+        w.data.qpos[q] = 1.5  # swung open (88°) in front of the camera
+        robot.settle(0.2)
+        after = perceiver.scene(robot)
+        truth = true_scene(w)
+    for scene in (before, after):
+        (pos, yaw) = _pose_errors(scene, truth, ["microwave"])["microwave"]
+        assert pos < 0.015 and yaw < 0.03
+    moved = np.linalg.norm(after.get("microwave_handle").p - before.get("microwave_handle").p)
+    assert moved > 0.2  # the handle went with its door …
+    assert np.linalg.norm(after.get("microwave_handle").p - truth.get("microwave_handle").p) < 0.015
+
+
+def test_a_false_appliance_detection_on_the_wrong_depth_points_is_dropped():
+    # a "microwave" box over three cups: no pose of a microwave explains what it holds
+    with SimHSR(_three_cups_spec()) as robot:
+        robot.look_at(robot.world.body_pos("cup2"))
+        frame = robot.camera_frame(segmentation=True)
+    cups = [d.box for d in SegmentationDetector().detect(frame) if d.cls == "cup"]
+    box = (min(b[0] for b in cups), min(b[1] for b in cups), max(b[2] for b in cups), max(b[3] for b in cups))
+    assert len(cups) == 3
+    assert place(Detection("microwave", box, 0.9), frame) is None
+
+
+def test_the_paper_warm_up_plan_runs_on_the_perceived_scene():
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.executor import Executor
+    from llmhrc.runtime.perceive import ScanPerceiver
+    from llmhrc.skills.templates import paper_plan
+
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        plan = paper_plan("warm_up_apple", true_scene(robot.world), [])
+        out = Executor(robot, ScanPerceiver(SegmentationDetector())).run(plan)
+        robot.settle(0.5)
+        ok, why = TASKS["warm_up_apple"].success(robot.world)
+    assert out.status == "done", out.detail
+    assert ok, why
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_round_objects_centre_lies_a_radius_behind_its_facing_surface_along_the_ray(seed):
+    # seen from above, the point at the box centre lies above the apple's centre: the centre is a
+    # radius further along the ray, not along its horizontal part (that left it ~1 cm too high)
+    with SimHSR(kitchen.generate(seed, required=("apple",))) as robot:
+        scene = scan_scene(robot, SegmentationDetector()).scene
+        truth = true_scene(robot.world)
+    assert np.linalg.norm(scene.get("apple").p - truth.get("apple").p) < 0.007

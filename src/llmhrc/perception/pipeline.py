@@ -2,17 +2,58 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from llmhrc.core import Scene, SceneObject
-from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, HANDLE_RADIUS, KNOB_BAR, Kind, kind_of
+from llmhrc.core.catalog import (
+    APPLIANCES,
+    CONTAINERS,
+    GRASPABLES,
+    HANDLE_RADIUS,
+    KNOB_BAR,
+    KNOB_DISC_RADIUS,
+    TABLE_HEIGHT,
+    Kind,
+    kind_of,
+)
 from llmhrc.perception.detection import Detection, Detector
-from llmhrc.perception.geometry import bar_front, box_size, deproject, robust_depth, surface_point, to_world
+from llmhrc.perception.geometry import (
+    BodyFit,
+    BodyView,
+    bar_front,
+    box_size,
+    deproject,
+    door_corners,
+    door_for,
+    fit_appliance_body,
+    fuse_body_views,
+    part_points,
+    pose_cost,
+    robust_depth,
+    surface_point,
+    to_world,
+)
 from llmhrc.perception.labelling import label_left_to_right
 
 TRACK_RADIUS = 0.10  # a re-detection this close keeps its label
+APPLIANCE_SUPPORT = TABLE_HEIGHT  # appliances stand on the table: a prior for their height
+MAX_BODY_VIEWS = 4  # an appliance's pose is fitted to at most this many views (the fullest)
+MIN_BODY_INLIERS = 0.5  # a detection whose best body fit explains less of its points is dropped
+MAX_FOUNDING_COST = 3.0  # a cut-off appliance view fitted worse than this founds no track
+PART_FIT_INLIERS = 0.7  # a body fit explaining this share of its points places the handle and knob
+SAME_APPLIANCE_MARGIN = 1.0  # see LabelTracker._explained_by (units of BodyFit.cost)
+HANDLE_ON_ARC = 0.04  # a handle detection this far from every place its door can put it is ignored
+FOOTPRINT_SHARE = 0.3  # an appliance shape covering this share of another's: one of the two is wrong
+
+
+@dataclass(frozen=True)
+class BodyEvidence:
+    """What an appliance's pose was fitted to: its views and the candidate fits (best first)."""
+
+    views: tuple[BodyView, ...]
+    fits: tuple[BodyFit, ...]
 
 
 @dataclass(frozen=True)
@@ -33,6 +74,10 @@ class Percept:
     size: tuple[float, float, float]
     yaw: float = 0.0
     truncated: bool = False  # the box touches the image border: the object is partly out of view
+    # appliances: how well what was seen pins the fitted pose down (``BodyFit.info``) and the
+    # evidence it was fitted to; 0 and None where the pose did not come from a body fit
+    quality: float = 0.0
+    body: BodyEvidence | None = None
 
 
 def _front_plane(frame: object, det: Detection, d: float) -> tuple[float, np.ndarray, np.ndarray] | None:
@@ -67,8 +112,13 @@ def _front_plane(frame: object, det: Detection, d: float) -> tuple[float, np.nda
     return float(np.arctan2(n[1], n[0])), mid, along
 
 
-def place(det: Detection, frame: object) -> Percept | None:
-    """Eq. 1–2 for one detection; None when its box has no usable depth."""
+def place(det: Detection, frame: object, others: tuple[Detection, ...] = ()) -> Percept | None:
+    """Eq. 1–2 for one detection; None when its box has no usable depth.
+
+    ``others``: the frame's other detections. An appliance's pose comes from a fit of its box
+    model to its depth points (``fit_appliance_body``); without a mask, the pixels of the other
+    detections' boxes are left out of that.
+    """
     depth, K, T = frame.depth, frame.K, frame.T_cw  # type: ignore[attr-defined]
     kind = kind_of(det.cls)
     # a handle's or knob's front is a thin layer in front of the door or panel
@@ -86,9 +136,13 @@ def place(det: Detection, frame: object) -> Percept | None:
     w, h = box_size(det.box, d, K)
     size = (w, w, h)
     yaw = 0.0
+    quality, body = 0.0, None
     if kind is Kind.GRASPABLE:
         g = GRASPABLES[det.cls]
-        pos = surf + ray_h * g.radius
+        if det.cls == "apple":  # round: its centre lies a radius behind the point seen, along the ray
+            pos = surf + ray / max(float(np.linalg.norm(ray)), 1e-9) * g.radius
+        else:
+            pos = surf + ray_h * g.radius
         size = (2 * g.radius, 2 * g.radius, g.height)
     elif kind is Kind.CONTAINER:
         c = CONTAINERS[det.cls]
@@ -105,30 +159,62 @@ def place(det: Detection, frame: object) -> Percept | None:
         yaw = float(np.arctan2(ray_h[1], ray_h[0]))
     else:  # appliance: the front-bottom-middle point and the facing
         g = APPLIANCES[det.cls]
-        fit = _front_plane(frame, det, d)
-        bottom = to_world(deproject((det.box[0] + det.box[2]) / 2, det.box[3], d, K), T)
-        if fit is None:
-            yaw, pos = float(np.arctan2(ray_h[1], ray_h[0])), bottom
-        else:
-            yaw, mid, _ = fit
-            # the door's outer face is what is seen; the appliance's front lies a door behind it
-            facing = np.array([np.cos(yaw), np.sin(yaw)])
-            xy = mid + facing * g.door_thickness
-            pos = np.array([xy[0], xy[1], bottom[2]])
+        # its own handle and knob are part of the model: their pixels count, the others' do not
+        own = [o for o in others if o is not det and o.cls in (f"{det.cls}_handle", f"{det.cls}_knob")]
+        boxes = tuple(o.box for o in others if o is not det and all(o is not p for p in own))
+        mask = det.mask
+        if mask is not None:
+            for o in own:
+                if o.mask is not None:
+                    mask = mask | o.mask
+        got = fit_appliance_body(
+            det.cls,
+            depth,
+            K,
+            T,
+            det.box,
+            mask,
+            exclude=() if mask is not None else boxes,
+            occluders=boxes,
+            support=APPLIANCE_SUPPORT,
+        )
+        if got is not None and got[0][0].inliers < MIN_BODY_INLIERS:
+            return None  # its depth points do not look like that appliance: a false detection
+        if got is not None:
+            fits, view = got
+            pos, yaw = fits[0].pose[:3].copy(), float(fits[0].pose[3])
+            quality, body = fits[0].info, BodyEvidence((view,), tuple(fits))
+        else:  # too few depth points for a fit: the plane of the front
+            fit = _front_plane(frame, det, d)
+            bottom = to_world(deproject((det.box[0] + det.box[2]) / 2, det.box[3], d, K), T)
+            if fit is None:
+                yaw, pos = float(np.arctan2(ray_h[1], ray_h[0])), bottom
+            else:
+                yaw, mid, _ = fit
+                # the door's outer face is what is seen; the appliance's front lies a door behind it
+                facing = np.array([np.cos(yaw), np.sin(yaw)])
+                xy = mid + facing * g.door_thickness
+                pos = np.array([xy[0], xy[1], bottom[2]])
         size = (g.depth, g.width, g.height)
     hgt, wid = depth.shape
     truncated = det.box[0] <= 1 or det.box[1] <= 1 or det.box[2] >= wid - 1 or det.box[3] >= hgt - 1
-    return Percept(det.cls, det.score, det.box, surf, pos, size, yaw, truncated)
+    return Percept(det.cls, det.score, det.box, surf, pos, size, yaw, truncated, quality, body)
 
 
 def perceive_frame(detector: Detector, frame: object) -> list[Percept]:
     """Detect and place every object in one frame (detections without depth are dropped)."""
     out = []
-    for det in detector.detect(frame):
-        p = place(det, frame)
+    dets = tuple(detector.detect(frame))
+    for det in dets:
+        p = place(det, frame, dets)
         if p is not None:
             out.append(p)
     return out
+
+
+def _owner(cls: str) -> str | None:
+    """The appliance class a handle or knob class belongs to (None for other classes)."""
+    return cls.rsplit("_", 1)[0] if kind_of(cls) in (Kind.HANDLE, Kind.KNOB) else None
 
 
 def _align_parts(percepts: list[Percept]) -> list[Percept]:
@@ -136,11 +222,195 @@ def _align_parts(percepts: list[Percept]) -> list[Percept]:
     faces = {p.cls: p.yaw for p in percepts if kind_of(p.cls) is Kind.APPLIANCE}
     out = []
     for p in percepts:
-        owner = p.cls.rsplit("_", 1)[0] if kind_of(p.cls) in (Kind.HANDLE, Kind.KNOB) else None
+        owner = _owner(p.cls)
         if owner in faces:
-            p = Percept(p.cls, p.score, p.box, p.surface, p.position, p.size, faces[owner], p.truncated)
+            p = replace(p, yaw=faces[owner])
         out.append(p)
     return out
+
+
+def align_parts(labelled: dict[str, Percept]) -> dict[str, Percept]:
+    """``labelled`` with each handle and knob facing the way its appliance (by class) does."""
+    aligned = _align_parts(list(labelled.values()))
+    return dict(zip(labelled, aligned))
+
+
+def fuse_appliance(old: Percept, new: Percept) -> Percept:
+    """Two percepts of one appliance as one: its pose fitted to the views of both.
+
+    The fullest views are kept (at most ``MAX_BODY_VIEWS``); the candidates are both percepts'
+    fits. The fused percept keeps the box and surface point of the less cut-off view.
+    """
+    if old.body is None and new.body is None:
+        return new if not new.truncated or old.truncated else old
+    if old.body is None or new.body is None:  # a fitted pose beats the plane of a front
+        return new if old.body is None else old
+    views = sorted((*old.body.views, *new.body.views), key=lambda v: -v.count)[:MAX_BODY_VIEWS]
+    fit = fuse_body_views(old.cls, list(views), [*old.body.fits, *new.body.fits], support=APPLIANCE_SUPPORT)
+    base = new if not new.truncated or old.truncated else old
+    pos, yaw = fit.pose[:3].copy(), float(fit.pose[3])
+    return replace(
+        base,
+        position=pos,
+        yaw=yaw,
+        truncated=old.truncated and new.truncated,
+        quality=fit.info,
+        body=BodyEvidence(tuple(views), (fit, *new.body.fits[:1], *old.body.fits[1:2])),
+    )
+
+
+def model_parts(app: Percept, door: float | None = None) -> list[Percept]:
+    """The handle and knob of appliance percept ``app`` where its fitted box model puts them, its
+    door at ``door`` (default: the fitted angle); none without a good enough body fit.
+
+    The fit places the handle from the depth points of the whole door (and the knob from the
+    body's): better than the handle's or knob's own box, which occlusion and misdetection
+    shift, and there when the detector misses the part.
+    """
+    if app.body is None or app.body.fits[0].inliers < PART_FIT_INLIERS:
+        return []
+    fit = app.body.fits[0]
+    g = APPLIANCES[app.cls]
+    out = []
+    for cls, p in part_points(app.cls, fit.pose, fit.door if door is None else door).items():
+        if cls.endswith("_handle"):
+            hl, d = g.handle_half_length, 2 * HANDLE_RADIUS
+            size = (d, d, 2 * hl) if g.hinge == "left" else (d, 2 * hl, d)
+        else:
+            size = (2 * KNOB_BAR[0], 2 * KNOB_DISC_RADIUS, 2 * KNOB_DISC_RADIUS)
+        out.append(Percept(cls, app.score, app.box, p.copy(), p, size, float(fit.pose[3])))
+    return out
+
+
+def refresh_parts(
+    known: dict[str, Percept], fresh: dict[str, Percept], before: dict[str, Percept] | None = None
+) -> dict[str, Percept]:
+    """``known`` with the parts of each appliance it kept from an earlier scan placed anew.
+
+    The appliance does not move, its handle moves with its door: the door angle is read again,
+    from this scan's views of the appliance (``fresh``), or else from where its handle was
+    detected (the angle that puts the model's handle nearest it, if within ``HANDLE_ON_ARC``);
+    the parts then go where the model puts them. The knob stays on the kept body. Parts not read
+    again in either way stay as carried, except a handle detected where its door cannot put it
+    (a misdetection): it stays where it was ``before`` this scan.
+    """
+    out = dict(known)
+    for app in known.values():
+        if kind_of(app.cls) is not Kind.APPLIANCE or app.body is None:
+            continue
+        if sum(p.cls == app.cls for p in known.values()) != 1:
+            continue  # two of a class: which parts are whose is not known
+        now = [p for p in fresh.values() if p.cls == app.cls]
+        if len(now) == 1 and now[0] is app:
+            continue  # this scan's own estimate: the tracker placed its parts
+        pose = app.body.fits[0].pose
+        door: float | None = None
+        if len(now) == 1 and now[0].body is not None:
+            door, _ = door_for(app.cls, list(now[0].body.views), pose)
+        else:
+            seen = [p for p in fresh.values() if p.cls == f"{app.cls}_handle"]
+            if len(seen) == 1:
+                door = _door_from_handle(app.cls, pose, seen[0].position)
+                old = [(n, p) for n, p in (before or {}).items() if p.cls == seen[0].cls]
+                if door is None and len(old) == 1:
+                    out = {n: p for n, p in out.items() if p.cls != seen[0].cls}
+                    out[old[0][0]] = old[0][1]
+        for part in model_parts(app, door):
+            if door is None and part.cls.endswith("_handle"):
+                continue  # the door was not seen again: its handle stays where it was
+            labels = [n for n, p in out.items() if p.cls == part.cls]
+            for n in labels[1:]:
+                del out[n]
+            out[labels[0] if labels else part.cls] = part
+    return out
+
+
+def _door_from_handle(cls: str, pose: np.ndarray, handle: np.ndarray) -> float | None:
+    """The door angle that puts the model's handle nearest ``handle`` (None if it is further
+    than ``HANDLE_ON_ARC`` from every place the handle can be: a misdetection)."""
+    doors = np.linspace(-0.05, APPLIANCES[cls].open_limit, 120)
+    d = [float(np.linalg.norm(part_points(cls, pose, th)[f"{cls}_handle"] - handle)) for th in doors]
+    i = int(np.argmin(d))
+    return float(doors[i]) if d[i] <= HANDLE_ON_ARC else None
+
+
+def _anchor(p: Percept) -> np.ndarray:
+    """Where a percept is for matching: an appliance's footprint centre, else its position."""
+    if kind_of(p.cls) is not Kind.APPLIANCE:
+        return p.position
+    d = APPLIANCES[p.cls].depth / 2
+    return p.position + np.array([np.cos(p.yaw) * d, np.sin(p.yaw) * d, 0.0])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def _hull(points: np.ndarray) -> np.ndarray:
+    """The convex hull of 2-D points, counter-clockwise (Andrew's monotone chain)."""
+    pts = sorted(map(tuple, np.round(points, 9)))
+
+    def half(seq: list) -> list:
+        out: list = []
+        for p in seq:
+            while len(out) >= 2 and _cross(np.subtract(out[-1], out[-2]), np.subtract(p, out[-2])) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _footprints(p: Percept) -> list[np.ndarray]:
+    """An appliance's footprints on the floor plan: its body's, and its door's where it was fitted."""
+    g = APPLIANCES[p.cls]
+    c, s = np.cos(p.yaw), np.sin(p.yaw)
+    local = np.array([[0.0, -g.width / 2], [g.depth, -g.width / 2], [g.depth, g.width / 2], [0.0, g.width / 2]])
+    out = [local @ np.array([[c, s], [-s, c]]) + p.position[:2]]  # counter-clockwise
+    if p.body is not None:
+        out.append(_hull(door_corners(p.cls, p.body.fits[0].pose, p.body.fits[0].door)[:, :2]))
+    return out
+
+
+def _area(poly: np.ndarray) -> float:
+    if len(poly) < 3:
+        return 0.0
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def _clip(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """The intersection of two convex polygons, ``clip`` counter-clockwise (Sutherland-Hodgman)."""
+    out = list(map(np.asarray, subject))
+    for k in range(len(clip)):
+        a, b = clip[k], clip[(k + 1) % len(clip)]
+        inside = [_cross(b - a, p - a) >= 0 for p in out]
+        nxt = []
+        for i, p in enumerate(out):
+            q = out[i - 1]
+            if inside[i] != inside[i - 1]:  # the edge q → p crosses the clip line
+                d = p - q
+                t = _cross(b - a, a - q) / _cross(b - a, d)
+                nxt.append(q + t * d)
+            if inside[i]:
+                nxt.append(p)
+        out = nxt
+        if not out:
+            break
+    return np.array(out).reshape(-1, 2)
+
+
+def _overlapping(a: Percept, b: Percept) -> bool:
+    """Whether two appliances stand in one another: a shape of one (body, or door as fitted)
+    covers more than ``FOOTPRINT_SHARE`` of the other's on the floor plan. Neighbours touch at
+    most (a door swung against the next appliance grazes it); a misdetection stands inside."""
+    for x in _footprints(a):
+        for y in _footprints(b):
+            small = min(_area(x), _area(y))
+            if small > 0 and _area(_clip(x, y)) > FOOTPRINT_SHARE * small:
+                return True
+    return False
 
 
 @dataclass
@@ -158,6 +428,10 @@ class LabelTracker:
     The first update labels everything left to right from the robot's viewpoint; later
     updates give a re-detected object (same class, within ``radius`` horizontally) its old label, and
     new objects the next free number.
+
+    Appliances do not move: a re-detection (its footprint centre within the appliance's size, or
+    its view explained by the track's pose) adds its view to the track and the pose is fitted to
+    all of them (``fuse_appliance``); handles and knobs face the way their appliance does.
     """
 
     radius: float = TRACK_RADIUS
@@ -166,17 +440,82 @@ class LabelTracker:
     def reset(self) -> None:
         self.tracks.clear()
 
+    def place_parts(self) -> None:
+        """Each appliance's handle and knob where its fitted model puts them (``model_parts``):
+        the part's track takes that percept, or one is made for a part not detected; further
+        tracks of the part (misdetections) are dropped."""
+        for app in [t for t in self.tracks if kind_of(t.cls) is Kind.APPLIANCE]:
+            if sum(t.cls == app.cls for t in self.tracks) != 1:
+                continue  # two of a class: which parts are whose is not known
+            for part in model_parts(app.percept):
+                mine = sorted(
+                    (t for t in self.tracks if t.cls == part.cls),
+                    key=lambda t: float(np.linalg.norm(t.percept.position - part.position)),
+                )
+                if mine:
+                    mine[0].percept = part
+                    self.tracks = [t for t in self.tracks if t not in mine[1:]]
+                else:
+                    self.tracks.append(_Track(part.cls, part.cls, part, 0))
+
+    def drop_overlapping(self) -> None:
+        """Two appliances cannot stand in one place: of two appliance tracks whose footprints
+        (bodies and doors) overlap (a detector that took one appliance or a door for another, or
+        a view fitted far off), the one seen in more frames stays (then the better fitted); the
+        other is dropped."""
+        apps = [t for t in self.tracks if kind_of(t.cls) is Kind.APPLIANCE]
+
+        def rank(t: _Track) -> tuple[int, float]:
+            cost = t.percept.body.fits[0].cost if t.percept.body is not None else np.inf
+            return (t.seen, -cost)
+
+        dropped: list[_Track] = []
+        for a in sorted(apps, key=rank, reverse=True):
+            if any(a is d for d in dropped):
+                continue
+            for b in apps:
+                if b is a or any(b is d for d in dropped) or rank(b) > rank(a):
+                    continue
+                if _overlapping(a.percept, b.percept):
+                    dropped.append(b)
+        self.tracks = [t for t in self.tracks if all(t is not d for d in dropped)]
+
     def relabel(self, base: tuple[float, float, float]) -> dict[str, Percept]:
-        """Algorithm 1 over everything tracked so far: call once after the first head scan."""
+        """Algorithm 1 over everything tracked so far: call once after the first head scan.
+        Overlapping appliances are resolved (``drop_overlapping``) and the appliances' parts
+        placed from their fitted models (``place_parts``) first."""
+        self.drop_overlapping()
+        self.place_parts()
         labelled = label_left_to_right(self.tracks, lambda t: t.cls, lambda t: t.percept.position, base)
         for label, t in labelled:
             t.label = label
         return {t.label: t.percept for t in self.tracks}
 
     def _radius(self, cls: str) -> float:
-        if kind_of(cls) is Kind.APPLIANCE:
-            return max(self.radius, APPLIANCES[cls].width)
+        if kind_of(cls) is Kind.APPLIANCE:  # footprints that overlap are one appliance
+            g = APPLIANCES[cls]
+            return max(self.radius, g.width, g.depth)
         return self.radius
+
+    @staticmethod
+    def _founds(p: Percept, same: list[_Track]) -> bool:
+        """Whether a cut-off view of an appliance founds a track: only the first of its class, and
+        only with a body fit that explains what was seen (a sliver at the border rarely does)."""
+        return not same and p.body is not None and p.body.fits[0].cost < MAX_FOUNDING_COST
+
+    @staticmethod
+    def _explained_by(p: Percept, same: list[_Track]) -> _Track | None:
+        """For an appliance percept that matched no track by distance: the track of its class
+        whose pose explains its view about as well as its own fit (then it is that appliance,
+        estimated poorly from this view), if any."""
+        if kind_of(p.cls) is not Kind.APPLIANCE or p.body is None:
+            return None
+        for t in same:
+            if t.percept.body is not None:
+                cost = pose_cost(p.cls, list(p.body.views), t.percept.body.fits[0].pose)
+                if cost <= p.body.fits[0].cost + SAME_APPLIANCE_MARGIN:
+                    return t
+        return None
 
     def update(self, percepts: list[Percept], base: tuple[float, float, float]) -> dict[str, Percept]:
         percepts = _align_parts(percepts)
@@ -186,7 +525,7 @@ class LabelTracker:
             return {t.label: t.percept for t in self.tracks}
         pairs = sorted(
             (
-                (float(np.linalg.norm((p.position - t.percept.position)[:2])), i, j)
+                (float(np.linalg.norm((_anchor(p) - _anchor(t.percept))[:2])), i, j)
                 for i, p in enumerate(percepts)
                 for j, t in enumerate(self.tracks)
                 if t.cls == p.cls
@@ -199,20 +538,51 @@ class LabelTracker:
             used_p.add(i)
             used_t.add(j)
             track = self.tracks[j]
+            if kind_of(percepts[i].cls) is Kind.APPLIANCE:  # fixed: fit its pose to all its views
+                track.percept = fuse_appliance(track.percept, percepts[i])
             # a view that cuts the object off is worse than the one we have
-            if not percepts[i].truncated or track.percept.truncated:
+            elif not percepts[i].truncated or track.percept.truncated:
                 track.percept = percepts[i]
             track.seen += 1
         for i, p in enumerate(percepts):
-            if i in used_p or (p.truncated and kind_of(p.cls) is Kind.APPLIANCE):
-                continue  # a cut-off view of an appliance does not found a new one
             same = [t for t in self.tracks if t.cls == p.cls]
+            if i in used_p or (p.truncated and kind_of(p.cls) is Kind.APPLIANCE and not self._founds(p, same)):
+                continue  # a cut-off view of an appliance does not found a new one (but see _founds)
+            known = self._explained_by(p, same)
+            if known is not None:  # a poor estimate of one we have: its view joins that one's
+                known.percept = fuse_appliance(known.percept, p)
+                known.seen += 1
+                continue
             if len(same) == 1 and same[0].label == p.cls:  # a second one appears: the first keeps its name
                 label = f"{p.cls}2"
             else:
                 label = f"{p.cls}{len(same) + 1}" if same else p.cls
             self.tracks.append(_Track(label, p.cls, p, 1))
+        # the parts face the way their appliance's fused pose does
+        faces = {t.cls: t.percept.yaw for t in self.tracks if kind_of(t.cls) is Kind.APPLIANCE}
+        for t in self.tracks:
+            owner = _owner(t.cls)
+            if owner in faces and t.percept.yaw != faces[owner]:
+                t.percept = replace(t.percept, yaw=faces[owner])
         return {t.label: t.percept for t in self.tracks}
+
+
+def better_fixture(old: Percept, new: Percept, margin: float = 0.3) -> Percept:
+    """The better of two estimates of one appliance, which has not moved in between.
+
+    Each pose is scored on both estimates' views (the door at its best angle for each set: it
+    may have moved); one that explains them clearly better (by ``margin``) wins. Otherwise both
+    fit, and the one the views pin down better (``quality``) is kept.
+    """
+    if old.body is None or new.body is None:
+        return old if old.quality > new.quality else new
+    views_old, views_new = list(old.body.views), list(new.body.views)
+    pose_old, pose_new = old.body.fits[0].pose, new.body.fits[0].pose
+    c_old = pose_cost(old.cls, views_old, pose_old) + pose_cost(old.cls, views_new, pose_old)
+    c_new = pose_cost(old.cls, views_old, pose_new) + pose_cost(old.cls, views_new, pose_new)
+    if abs(c_old - c_new) > margin:
+        return old if c_old < c_new else new
+    return old if old.quality > new.quality else new
 
 
 def to_scene(labelled: dict[str, Percept]) -> Scene:

@@ -13,8 +13,17 @@ from typing import Protocol
 import numpy as np
 
 from llmhrc.core import Scene
+from llmhrc.core.catalog import Kind, kind_of
 from llmhrc.perception.detection import Detector
-from llmhrc.perception.pipeline import LabelTracker, Percept, perceive_frame, to_scene
+from llmhrc.perception.pipeline import (
+    LabelTracker,
+    Percept,
+    align_parts,
+    better_fixture,
+    perceive_frame,
+    refresh_parts,
+    to_scene,
+)
 from llmhrc.robot.base import CameraFrame
 
 MOVED_LABEL_RADIUS = 0.10  # metres: a re-detection this close to a known object is that object
@@ -50,7 +59,11 @@ class ScanPerceiver:
 
     Later scans keep an object's label when it is re-detected near where it was, give a moved one
     (the only unmatched object of its class) its old label, and keep an object not seen this time
-    (hidden behind a door, in the hand) where it was last seen.
+    (hidden behind a door, in the hand) where it was last seen. Appliances never move during a
+    command: each keeps the best estimate of its pose so far (``better_fixture``: the pose that
+    explains both scans' views, else the better pinned-down one), while handles and knobs are
+    read afresh (a handle moves with its door): from the kept pose with the door angle read
+    from this scan's views (``refresh_parts``), facing the way the kept estimate does.
     """
 
     detector: Detector
@@ -70,7 +83,7 @@ class ScanPerceiver:
     def scene(self, robot: object) -> Scene:
         result = scan_scene(robot, self.detector, offsets=self.offsets)
         self.last = result
-        self.known = carry_labels(self.known, result.labelled) if self.known else dict(result.labelled)
+        self.known = merge_scan(self.known, result.labelled)
         return to_scene(self.known)
 
 
@@ -83,6 +96,20 @@ class TruthPerceiver:
         from llmhrc.robot.sim.truth import true_scene
 
         return true_scene(robot.world)  # type: ignore[attr-defined]
+
+
+def merge_scan(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str, Percept]:
+    """What a ``ScanPerceiver`` knows after a scan: ``fresh`` under the labels of ``known``
+    (``carry_labels``), the parts of the appliances it kept placed anew (``refresh_parts``),
+    handles and knobs facing the way their appliance does."""
+    out = refresh_parts(carry_labels(known, fresh), fresh, known) if known else dict(fresh)
+    return align_parts(out)
+
+
+def _kept(old: Percept, new: Percept) -> Percept:
+    """What a label carries on: the fresh percept, except for an appliance (a fixture: it does not
+    move), which keeps the better of its two pose estimates (``better_fixture``)."""
+    return better_fixture(old, new) if kind_of(new.cls) is Kind.APPLIANCE else new
 
 
 def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str, Percept]:
@@ -102,11 +129,11 @@ def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[s
             if dist <= MOVED_LABEL_RADIUS and i not in used_new and j not in used_old:
                 used_new.add(i)
                 used_old.add(j)
-                out[old[j][0]] = new[i]
+                out[old[j][0]] = _kept(old[j][1], new[i])
         rest_new = [i for i in range(len(new)) if i not in used_new]
         rest_old = [j for j in range(len(old)) if j not in used_old]
         if len(rest_new) == 1 and len(rest_old) == 1:  # the one that moved
-            out[old[rest_old[0]][0]] = new[rest_new[0]]
+            out[old[rest_old[0]][0]] = _kept(old[rest_old[0]][1], new[rest_new[0]])
             rest_new, rest_old = [], []
         for j in rest_old:  # not seen this time: where it was last seen
             out[old[j][0]] = old[j][1]
