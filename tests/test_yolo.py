@@ -28,3 +28,28 @@ def test_yolo_finds_the_apple_and_the_three_cups_in_a_rendered_scene(yolo):
 
 def test_yolo_finds_nothing_in_a_blank_image(yolo):
     assert yolo.detect_rgb(np.full((480, 640, 3), 200, np.uint8)) == []
+
+
+def test_tiled_detection_finds_a_plate_far_across_the_table():
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.perceive import SCAN_DISTANCE, SCAN_HEIGHT
+
+    plain, tiled = make_detector("yolo"), make_detector("yolo", tiles=True)
+    seg = make_detector("segmentation")
+    with SimHSR(TASKS["put_stack"].scene_spec(16)) as robot:  # the plate lies 1.5 m to the robot's side
+        x, y, yaw = robot.base_pose()
+        p = np.array([x, y]) + SCAN_DISTANCE * np.array([np.cos(yaw), np.sin(yaw)])
+        p += -1.5 * np.array([-np.sin(yaw), np.cos(yaw)])
+        robot.look_at((float(p[0]), float(p[1]), SCAN_HEIGHT))
+        frame = robot.camera_frame(segmentation=True)
+    truth = [d for d in seg.detect(frame) if d.cls == "plate"]
+    assert truth and truth[0].box[2] - truth[0].box[0] < 60  # small in the image
+    assert not [d for d in plain.detect(frame) if d.cls == "plate"]
+    found = [d for d in tiled.detect(frame) if d.cls == "plate"]
+    assert len(found) == 1
+    tb, fb = np.array(truth[0].box), np.array(found[0].box)
+    assert np.abs(tb - fb).max() < 8  # the crop's box, back in frame pixels
+    # the tiles add nothing twice: one box per object the full frame also sees
+    full = sorted(d.cls for d in plain.detect(frame))
+    merged = sorted(d.cls for d in tiled.detect(frame))
+    assert all(merged.count(c) <= max(1, full.count(c)) + 1 for c in set(merged))

@@ -313,7 +313,7 @@ def perceive(
 
     if detector not in ("yolo", "segmentation"):
         raise typer.BadParameter(f"unknown detector {detector!r}: use yolo or segmentation")
-    det = make_detector(detector, weights)
+    det = make_detector(detector, weights, tiles=True) if detector == "yolo" else make_detector(detector)
     from llmhrc.robot.sim import kitchen
     from llmhrc.robot.sim.robot import SimHSR
 

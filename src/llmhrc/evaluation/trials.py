@@ -317,8 +317,9 @@ def _detector(kind: str, weights: str | None) -> Any:
 
     from llmhrc.perception.detectors import make_detector
 
-    threads = {"threads": 1} if kind == "yolo" else {}
-    return make_detector(kind, Path(weights) if weights else None, **threads)
+    # one thread per worker; tiled, as the runtime detects (far objects are small for the model)
+    options = {"threads": 1, "tiles": True} if kind == "yolo" else {}
+    return make_detector(kind, Path(weights) if weights else None, **options)
 
 
 @cache

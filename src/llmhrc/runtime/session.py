@@ -120,7 +120,9 @@ def make_perceiver(detector: str, weights: Path | None = None) -> Perceiver:
         raise SessionError(f"unknown detector {detector!r}: use one of {', '.join(DETECTORS)}")
     from llmhrc.perception.detectors import make_detector
 
-    return ScanPerceiver(make_detector(detector, weights))
+    # tiled detection: objects far across the table are too small for the model's 320 px input
+    tiled = {"tiles": True} if detector == "yolo" else {}
+    return ScanPerceiver(make_detector(detector, weights, **tiled))
 
 
 class Session:

@@ -16,7 +16,7 @@ def default_weights() -> Path:
     return Path(env).expanduser() if env else DEFAULT_WEIGHTS
 
 
-def make_detector(kind: str = "yolo", weights: Path | None = None, **kwargs: float) -> Detector:
+def make_detector(kind: str = "yolo", weights: Path | None = None, **kwargs: float | bool) -> Detector:
     """A detector by name: ``yolo`` (weights: ONNX file) or ``segmentation``."""
     if kind == "yolo":
         from llmhrc.perception.detectors.yolo import YoloOnnxDetector

@@ -27,6 +27,29 @@ def _nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> list[int]:
     return keep
 
 
+def _merge(dets: list[Detection], iou: float, inside: float = 0.8) -> list[Detection]:
+    """Class-wise NMS over detections from several crops; a box mostly inside a better one goes too."""
+    out: list[Detection] = []
+    for d in sorted(dets, key=lambda d: -d.score):
+        b = np.asarray(d.box)
+        area = max(float((b[2] - b[0]) * (b[3] - b[1])), 1e-9)
+        keep = True
+        for k in out:
+            if k.cls != d.cls:
+                continue
+            o = np.asarray(k.box)
+            iw = max(0.0, min(b[2], o[2]) - max(b[0], o[0]))
+            ih = max(0.0, min(b[3], o[3]) - max(b[1], o[1]))
+            inter = iw * ih
+            other = float((o[2] - o[0]) * (o[3] - o[1]))
+            if inter / (area + other - inter + 1e-9) > iou or inter / min(area, other + 1e-9) > inside:
+                keep = False
+                break
+        if keep:
+            out.append(d)
+    return out
+
+
 class YoloOnnxDetector(Detector):
     """A YOLO model in ONNX format.
 
@@ -35,11 +58,16 @@ class YoloOnnxDetector(Detector):
         conf: minimum class score.
         iou: non-maximum suppression overlap, per class.
         threads: onnxruntime intra-op threads.
+        tiles: also run on 3 × 3 overlapping half-size crops of the frame and merge: objects far
+            across the table (a plate 1.5 m to the side is ~40 × 13 px) are seen at twice the
+            model's resolution. Ten inferences a frame instead of one.
     """
 
     name = "yolo"
 
-    def __init__(self, weights: Path, conf: float = 0.35, iou: float = 0.5, threads: int | None = None) -> None:
+    def __init__(
+        self, weights: Path, conf: float = 0.35, iou: float = 0.5, threads: int | None = None, tiles: bool = False
+    ) -> None:
         import onnxruntime as ort
 
         self.weights = Path(weights)
@@ -66,6 +94,7 @@ class YoloOnnxDetector(Detector):
         except (KeyError, ValueError, SyntaxError):
             self.classes = all_classes()
         self.conf, self.iou = conf, iou
+        self.tiles = tiles
 
     def _letterbox(self, rgb: np.ndarray) -> tuple[np.ndarray, float, tuple[int, int]]:
         from PIL import Image
@@ -80,6 +109,23 @@ class YoloOnnxDetector(Detector):
         return canvas, s, (px, py)
 
     def detect_rgb(self, rgb: np.ndarray) -> list[Detection]:
+        dets = self._detect_once(rgb)
+        if not self.tiles:
+            return dets
+        h, w = rgb.shape[:2]
+        th, tw = h // 2, w // 2
+        for y0 in (0, th // 2, th):
+            for x0 in (0, tw // 2, tw):
+                for d in self._detect_once(rgb[y0 : y0 + th, x0 : x0 + tw]):
+                    x1, y1, x2, y2 = d.box
+                    # a box cut by an inner edge of the crop is part of something the frame sees whole
+                    cut = (x1 <= 1 and x0 > 0) or (y1 <= 1 and y0 > 0)
+                    cut |= (x2 >= tw - 1 and x0 + tw < w) or (y2 >= th - 1 and y0 + th < h)
+                    if not cut:
+                        dets.append(Detection(d.cls, (x1 + x0, y1 + y0, x2 + x0, y2 + y0), d.score))
+        return _merge(dets, self.iou)
+
+    def _detect_once(self, rgb: np.ndarray) -> list[Detection]:
         img, s, (px, py) = self._letterbox(rgb)
         x = (img.astype(np.float32) / 255.0).transpose(2, 0, 1)[None]
         out = self.session.run(None, {self.input_name: x})[0][0]  # (4 + nc, N)
