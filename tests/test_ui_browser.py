@@ -46,9 +46,7 @@ CHROMIUM_FLAGS = [
 SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "screenshot.png"
 PLAN_TIMEOUT_MS = 120_000  # the embedded planner starts llama-server on the first command
 RUN_TIMEOUT_MS = 240_000
-# the simulator's true poses: with "segmentation" or "yolo" the apple slips out of the gripper in this scene
-# (seed 0) today, so the run would end in needs_help rather than success
-DETECTOR = "truth"
+DETECTOR = "yolo"  # the default: real detection, as a person would run it
 
 
 def _free_port() -> int:
