@@ -58,9 +58,10 @@ MaxTokens = Annotated[
 ]
 
 
-def _backend(
+def provider_backend(
     base_url: str | None, model: str | None, api_key: str | None, gguf: Path | None, threads: int, lora: str | None
 ):
+    """The LLM backend the provider flags choose (the embedded model when none is given)."""
     from llmhrc.planner.backends import make_backend
 
     return make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
@@ -160,7 +161,7 @@ def plan(
         raise typer.BadParameter(str(e)) from None
     learned = _skills(skills, library)
     try:
-        with _backend(base_url, model, api_key, gguf, threads, lora) as backend:
+        with provider_backend(base_url, model, api_key, gguf, threads, lora) as backend:
             planner = _planner(backend, learned, max_tokens, mode, examples, shots, similarity)
             out = planner.plan(command, inst.scene, the_goal, inst.open_doors)
             if isinstance(out, Clarification) and answer:
@@ -243,7 +244,7 @@ def plan_eval(
     learned = _skills(skills, library)
     results = []
     try:
-        with _backend(base_url, model, api_key, gguf, threads, lora) as backend, _progress() as bar:
+        with provider_backend(base_url, model, api_key, gguf, threads, lora) as backend, _progress() as bar:
             planner = _planner(backend, learned, max_tokens, mode, examples, shots, similarity)
             job = bar.add_task("planning", total=len(cases))
             for case in cases:

@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.prompt import Prompt
 from rich.table import Table
 
-from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads
+from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads, provider_backend
 
 if TYPE_CHECKING:
     from llmhrc.runtime.events import Event
@@ -170,7 +170,6 @@ def run(
     """
     from llmhrc import media
     from llmhrc.core import LlmhrcError
-    from llmhrc.planner.backends import make_backend
     from llmhrc.planner.defaults import make_planner
     from llmhrc.robot.sim.tasks import TASKS
     from llmhrc.runtime.session import Session, SessionConfig
@@ -189,7 +188,7 @@ def run(
         keep_frames=video is not None,
     )
     try:
-        backend = make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
+        backend = provider_backend(base_url, model, api_key, gguf, threads, lora)
     except (LlmhrcError, ValueError) as e:
         console.print(f"[red]error:[/] {e}")
         raise typer.Exit(2) from None

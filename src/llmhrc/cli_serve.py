@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads
+from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads, provider_backend
 
 console = Console(stderr=True)
 DETECTORS = ("yolo", "segmentation", "truth")
@@ -67,11 +67,10 @@ def serve(
     from llmhrc.ui import create_app
 
     console.print(f"starting the session: task {task}, scene {seed}, detector {detector} …")
-    from llmhrc.planner.backends import make_backend
     from llmhrc.planner.defaults import make_planner
 
     try:
-        backend = make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
+        backend = provider_backend(base_url, model, api_key, gguf, threads, lora)
     except (LlmhrcError, ValueError) as e:
         console.print(f"[red]cannot start the planner:[/] {e}", highlight=False)
         raise typer.Exit(1) from None
