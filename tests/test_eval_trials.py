@@ -69,8 +69,8 @@ def test_the_goal_is_stated_in_the_planners_labels_and_checked_in_the_simulators
     seen = perceived(obj("cup1", "cup", 0.61, -0.11), obj("cup2", "cup", 0.60, -0.41))
     known, to_world = relabel_truth(TRUTH, match_labels(seen, TRUTH), seen)
     goal = TASKS["put_stack"].goal(known)
-    assert Predicate("on", ("cup1", "cup2")) in goal  # the cups as the planner saw them
-    assert Predicate("on", ("cup2", "cup1")) in translate_goal(goal, to_world)  # the same cups in the simulator
+    assert Predicate("stacked", ("cup1", "cup2")) in goal  # the cups as the planner saw them
+    assert Predicate("stacked", ("cup2", "cup1")) in translate_goal(goal, to_world)  # the same cups in the simulator
     assert known.get("cup1").p[1] == pytest.approx(-0.1)  # true positions
 
 

@@ -152,3 +152,19 @@ def test_a_gripper_width_grasps_what_is_wider_and_releases_when_opened_past_it()
     wide = (calls[0], _c("gripper_control", 0.1), calls[2], calls[3])
     v = check(Plan((SubTask("t", wide),)), inst.scene, inst.goal[:1])
     assert not v.feasible and "on(apple, plate)" in v.reason
+
+
+def test_stacking_the_cups_either_way_up_meets_the_stacked_goal():
+    inst = instance("put_stack", 0)
+    goal = (Predicate("stacked", ("cup1", "cup2")),)
+    for top, bottom in (("cup1", "cup2"), ("cup2", "cup1")):
+        calls = (
+            _c("move_to_position", top),
+            _c("gripper_control", "close"),
+            _c("move_to_position", f"{bottom}_above"),
+            _c("gripper_control", "open"),
+        )
+        v = check(Plan((SubTask("t", calls),)), inst.scene, goal)
+        assert v.feasible, v.reason
+    v = check(Plan((SubTask("t", (_c("move_to_position", "init"),)),)), inst.scene, goal)
+    assert not v.feasible and "stacked(cup1, cup2)" in v.reason

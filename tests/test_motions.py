@@ -171,3 +171,20 @@ def test_a_head_scan_returns_one_frame_per_pan_angle_looking_different_ways():
     assert len(frames) == 3
     axes = [f.T_cw[:3, 2] for f in frames]  # optical axes
     assert axes[0][1] < axes[1][1] < axes[2][1]  # panning from right to left
+
+
+def test_a_spot_in_a_turned_box_stays_inside_its_walls_with_a_margin_for_its_pose():
+    from llmhrc.core.catalog import CONTAINERS
+    from llmhrc.robot.targets import SPOT_MARGIN, free_spot
+
+    yaw = 0.3
+    box = SceneObject("storage_box", "storage_box", (1.2, -0.5, 0.77), (0.26, 0.32, 0.1), yaw)
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    inside = (1.2, -0.5) + rot @ np.array([0.0, 0.1])  # something already in one end
+    bottle = SceneObject("bottle1", "bottle", (*inside, 0.83), (0.07, 0.07, 0.22))
+    x, y, top = free_spot(box, Scene((box, bottle)), None)
+    local = rot.T @ (np.array([x, y]) - (1.2, -0.5))
+    k = CONTAINERS["storage_box"]
+    assert abs(local[0]) <= k.radius_x - 0.04 - SPOT_MARGIN + 1e-9 and abs(local[1]) <= k.radius_y - 0.04 - SPOT_MARGIN
+    assert local[1] < -0.05  # the far end from the bottle, along the box's own long side
+    assert top == pytest.approx(0.83 + 0.11)

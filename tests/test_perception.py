@@ -276,3 +276,80 @@ def test_a_round_objects_centre_lies_a_radius_behind_its_facing_surface_along_th
         scene = scan_scene(robot, SegmentationDetector()).scene
         truth = true_scene(robot.world)
     assert np.linalg.norm(scene.get("apple").p - truth.get("apple").p) < 0.007
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_a_storage_box_is_placed_and_turned_by_its_walls_within_a_centimetre(seed):
+    from llmhrc.robot.sim.tasks import TASKS
+
+    # the box stands turned by up to 0.3 rad; its detection box's centre alone was up to 11 cm off
+    with SimHSR(TASKS["clean_table"].scene_spec(seed)) as robot:
+        scene = scan_scene(robot, make_detector("yolo", tiles=True)).scene
+        truth = true_scene(robot.world)
+    o, t = scene.get("storage_box"), truth.get("storage_box")
+    assert np.linalg.norm(o.p - t.p) < 0.01
+    assert abs(o.yaw - t.yaw) < 0.03 and abs(t.yaw) > 0.2  # these seeds' boxes stand turned
+
+
+def test_a_plate_is_placed_by_its_top_not_a_radius_behind_its_front():
+    from llmhrc.robot.sim.tasks import TASKS
+
+    with SimHSR(TASKS["put_stack"].scene_spec(2)) as robot:
+        scene = scan_scene(robot, make_detector("yolo", tiles=True)).scene
+        truth = true_scene(robot.world)
+    assert np.linalg.norm(scene.get("plate").p - truth.get("plate").p) < 0.012  # was 5 cm
+
+
+def test_the_rectangle_fit_finds_a_turned_box_from_its_wall_points_alone():
+    from llmhrc.perception.containers import _perimeter_distance, _rectangle
+
+    rng = np.random.default_rng(0)
+    rx, ry, yaw, c = 0.13, 0.16, 0.25, np.array([1.2, -0.4])
+    # points along three walls (the fourth hidden), a few cm of noise-free clutter inside
+    t = rng.uniform(-1, 1, 300)
+    local = np.concatenate(
+        [
+            np.column_stack([-rx + 0 * t[:100], ry * t[:100]]),
+            np.column_stack([rx * t[100:200], ry + 0 * t[100:200]]),
+            np.column_stack([rx + 0 * t[200:], ry * t[200:]]),
+            rng.uniform(-0.03, 0.03, (30, 2)),
+        ]
+    )
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    pts = local @ rot.T + c
+    fit = _rectangle(pts, rx, ry, c + np.array([0.08, -0.05]))
+    assert np.hypot(fit.x - c[0], fit.y - c[1]) < 0.003 and abs(fit.yaw - yaw) < 0.01
+    assert _perimeter_distance(np.array([[0.0, 0.0], [0.2, 0.0]]), rx, ry) == pytest.approx([0.13, 0.07])
+
+
+@pytest.mark.parametrize(
+    ("task", "seed"),
+    [
+        ("warm_up_apple", 9),  # the handle is seen twice after the door opens; the door must read open
+        ("warm_up_apple", 10),  # an open door seen from its side looks like a second microwave
+        ("clean_table", 3),  # with a bottle in it, the box is seen only at a frame's border
+    ],
+)
+def test_the_papers_plan_succeeds_on_scenes_perceived_by_yolo(task, seed):
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.executor import Executor
+    from llmhrc.runtime.perceive import ScanPerceiver
+    from llmhrc.skills.templates import paper_plan
+
+    with SimHSR(TASKS[task].scene_spec(seed)) as robot:
+        plan = paper_plan(task, true_scene(robot.world), [])
+        out = Executor(robot, ScanPerceiver(make_detector("yolo", tiles=True))).run(plan)
+        robot.settle(0.5)
+        ok, why = TASKS[task].success(robot.world)
+    assert out.status == "done", out.detail
+    assert ok, why
+
+
+def test_a_small_cabinet_detection_too_sparse_to_fit_does_not_take_the_real_ones_label():
+    from llmhrc.robot.sim.tasks import TASKS
+
+    with SimHSR(TASKS["open_cabinet"].scene_spec(14)) as robot:
+        scene = scan_scene(robot, make_detector("yolo", tiles=True)).scene
+        truth = true_scene(robot.world)
+    assert [o.name for o in scene.objects if o.cls == "cabinet"] == ["cabinet"]
+    assert np.linalg.norm(scene.get("cabinet").p - truth.get("cabinet").p) < 0.015

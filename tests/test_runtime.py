@@ -244,3 +244,35 @@ def test_scan_perceiver_finds_the_apple_with_yolo():
         assert np.linalg.norm(scene.get("apple").p - truth.get("apple").p) < 0.04
         again = perceiver.scene(robot)
         assert set(again.names()) >= {"apple", "microwave"}  # labels stay across scans
+
+
+def test_a_cut_off_view_does_not_move_an_object_seen_whole_before():
+    from llmhrc.perception.pipeline import Percept
+
+    def p(cls, x, y, truncated=False):
+        pos = np.array([x, y, 0.77])
+        return Percept(cls, 0.9, (0, 0, 1, 1), pos, pos, (0.26, 0.32, 0.1), truncated=truncated)
+
+    known = {"storage_box": p("storage_box", 1.2, -0.5)}
+    # with a bottle in it the box is seen only at a frame's border, its centre 11 cm off
+    out = carry_labels(known, {"storage_box": p("storage_box", 1.17, -0.6, truncated=True)})
+    assert out["storage_box"].position[1] == pytest.approx(-0.5)
+    out = carry_labels(known, {"storage_box": p("storage_box", 1.17, -0.6)})  # seen whole: it moved
+    assert out["storage_box"].position[1] == pytest.approx(-0.6)
+
+
+def test_a_second_microwave_seen_mid_command_is_a_misdetection_and_gets_no_label():
+    from llmhrc.perception.pipeline import Percept
+
+    def app(cls, x, y, yaw=0.0):
+        pos = np.array([x, y, 0.72])
+        return Percept(cls, 0.9, (0, 0, 1, 1), pos, pos, (0.36, 0.5, 0.3), yaw)
+
+    known = {"microwave": app("microwave", 1.0, 0.8)}
+    # an open door seen from its side, fitted as a microwave turned 130° elsewhere
+    out = carry_labels(
+        known, {"microwave": app("microwave", 1.0, 0.8), "microwave2": app("microwave", 0.85, 1.24, 2.26)}
+    )
+    assert sorted(out) == ["microwave"]
+    out = carry_labels(known, {"oven": app("oven", 1.0, -0.3)})  # a class the first scan missed is new
+    assert sorted(out) == ["microwave", "oven"]

@@ -98,3 +98,17 @@ def _scene_for(task):
     from llmhrc.robot.sim.truth import true_scene
 
     return true_scene(World(task.scene_spec(0)))
+
+
+def test_the_cups_count_as_stacked_either_way_up_in_the_simulator():
+    spec = tasks.TASKS["put_stack"].scene_spec(0)
+    world = World(spec)
+    goal = (tasks.Predicate("stacked", ("cup1", "cup2")),)
+    ok, why = tasks.goal_holds(world, goal)
+    assert not ok and "neither of cup1 and cup2" in why
+    m, d = world.model, world.data
+    top = m.jnt_qposadr[m.joint("cup2").id]  # cup2 onto cup1: the goal names them the other way round
+    d.qpos[top : top + 3] = world.body_pos("cup1") + np.array([0.0, 0.0, 0.101])
+    world.step(300)
+    ok, why = tasks.goal_holds(world, goal)
+    assert ok, why

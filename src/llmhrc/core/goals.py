@@ -13,6 +13,7 @@ from dataclasses import dataclass
 # predicate name → its arity and what it means
 PREDICATES: dict[str, tuple[int, str]] = {
     "on": (2, "object a rests on b (a plate, a bowl, another cup)"),
+    "stacked": (2, "one of a and b rests on the other (stack two cups, either way up)"),
     "inside": (2, "object a is inside b (a container or an appliance's cavity)"),
     "door_open": (1, "the appliance's door is open"),
     "door_closed": (1, "the appliance's door is closed"),

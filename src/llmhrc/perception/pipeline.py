@@ -18,6 +18,7 @@ from llmhrc.core.catalog import (
     Kind,
     kind_of,
 )
+from llmhrc.perception.containers import fit_container
 from llmhrc.perception.detection import Detection, Detector
 from llmhrc.perception.geometry import (
     BodyFit,
@@ -39,12 +40,14 @@ from llmhrc.perception.labelling import label_left_to_right
 
 TRACK_RADIUS = 0.10  # a re-detection this close keeps its label
 APPLIANCE_SUPPORT = TABLE_HEIGHT  # appliances stand on the table: a prior for their height
+CONTAINER_SUPPORT = TABLE_HEIGHT  # so do plates, bowls and boxes
 MAX_BODY_VIEWS = 4  # an appliance's pose is fitted to at most this many views (the fullest)
 MIN_BODY_INLIERS = 0.5  # a detection whose best body fit explains less of its points is dropped
 MAX_FOUNDING_COST = 3.0  # a cut-off appliance view fitted worse than this founds no track
 PART_FIT_INLIERS = 0.7  # a body fit explaining this share of its points places the handle and knob
 SAME_APPLIANCE_MARGIN = 1.0  # see LabelTracker._explained_by (units of BodyFit.cost)
 HANDLE_ON_ARC = 0.04  # a handle detection this far from every place its door can put it is ignored
+BORDER_PX = 4  # a box this near the image's border is cut off (the detector's edges wander a few pixels)
 FOOTPRINT_SHARE = 0.3  # an appliance shape covering this share of another's: one of the two is wrong
 
 
@@ -150,6 +153,10 @@ def place(det: Detection, frame: object, others: tuple[Detection, ...] = ()) -> 
         pos = surf + ray_h * c.radius_x
         bottom = to_world(deproject((det.box[0] + det.box[2]) / 2, det.box[3], d, K), T)[2]
         pos[2] = bottom + c.height / 2
+        fit = fit_container(det.cls, depth, K, T, det.box, det.mask, pos, support=CONTAINER_SUPPORT)
+        if fit is not None:  # refined from its depth points (see perception.containers)
+            pos = np.array([fit.x, fit.y, CONTAINER_SUPPORT + c.height / 2])
+            yaw = fit.yaw
         size = (2 * c.radius_x, 2 * c.radius_y, c.height)
     elif kind is Kind.HANDLE:
         pos = surf + ray_h * HANDLE_RADIUS
@@ -197,7 +204,8 @@ def place(det: Detection, frame: object, others: tuple[Detection, ...] = ()) -> 
                 pos = np.array([xy[0], xy[1], bottom[2]])
         size = (g.depth, g.width, g.height)
     hgt, wid = depth.shape
-    truncated = det.box[0] <= 1 or det.box[1] <= 1 or det.box[2] >= wid - 1 or det.box[3] >= hgt - 1
+    m = BORDER_PX
+    truncated = det.box[0] <= m or det.box[1] <= m or det.box[2] >= wid - m or det.box[3] >= hgt - m
     return Percept(det.cls, det.score, det.box, surf, pos, size, yaw, truncated, quality, body)
 
 
@@ -218,13 +226,17 @@ def _owner(cls: str) -> str | None:
 
 
 def _align_parts(percepts: list[Percept]) -> list[Percept]:
-    """Handles and knobs face the way their appliance does."""
-    faces = {p.cls: p.yaw for p in percepts if kind_of(p.cls) is Kind.APPLIANCE}
+    """Handles and knobs face the way their appliance does (the nearest of its class, where a
+    detector saw two: a misdetection's facing must not turn the real one's parts)."""
+    apps = [p for p in percepts if kind_of(p.cls) is Kind.APPLIANCE]
     out = []
     for p in percepts:
         owner = _owner(p.cls)
-        if owner in faces:
-            p = replace(p, yaw=faces[owner])
+        mine = [a for a in apps if a.cls == owner]
+        if mine:
+            a = min(mine, key=lambda a: float(np.linalg.norm((_anchor(a) - p.position)[:2])))
+            if a.yaw != p.yaw:
+                p = replace(p, yaw=a.yaw)
         out.append(p)
     return out
 
@@ -288,40 +300,45 @@ def refresh_parts(
     """``known`` with the parts of each appliance it kept from an earlier scan placed anew.
 
     The appliance does not move, its handle moves with its door: the door angle is read again,
-    from this scan's views of the appliance (``fresh``), or else from where its handle was
-    detected (the angle that puts the model's handle nearest it, if within ``HANDLE_ON_ARC``);
-    the parts then go where the model puts them. The knob stays on the kept body. Parts not read
-    again in either way stay as carried, except a handle detected where its door cannot put it
-    (a misdetection): it stays where it was ``before`` this scan.
+    from this scan's views of the appliance (``fresh``), or else from where its handles were
+    detected (the angles that put the model's handle nearest them, of those within
+    ``HANDLE_ON_ARC``); the parts then go where the model puts them. The knob stays on the kept
+    body. A handle not read again stays where it was ``before`` this scan. Each part keeps the
+    label it had before; other detections of it (misdetections, or one part seen twice) go.
     """
     out = dict(known)
+    before = before or {}
     for app in known.values():
         if kind_of(app.cls) is not Kind.APPLIANCE or app.body is None:
             continue
         if sum(p.cls == app.cls for p in known.values()) != 1:
             continue  # two of a class: which parts are whose is not known
         now = [p for p in fresh.values() if p.cls == app.cls]
-        if len(now) == 1 and now[0] is app:
-            continue  # this scan's own estimate: the tracker placed its parts
         pose = app.body.fits[0].pose
         door: float | None = None
-        if len(now) == 1 and now[0].body is not None:
+        if len(now) == 1 and now[0] is app:  # this scan's own estimate: its parts where its fit puts them
+            door = float(app.body.fits[0].door)
+        elif len(now) == 1 and now[0].body is not None:
             door, _ = door_for(app.cls, list(now[0].body.views), pose)
         else:
-            seen = [p for p in fresh.values() if p.cls == f"{app.cls}_handle"]
-            if len(seen) == 1:
-                door = _door_from_handle(app.cls, pose, seen[0].position)
-                old = [(n, p) for n, p in (before or {}).items() if p.cls == seen[0].cls]
-                if door is None and len(old) == 1:
-                    out = {n: p for n, p in out.items() if p.cls != seen[0].cls}
-                    out[old[0][0]] = old[0][1]
-        for part in model_parts(app, door):
-            if door is None and part.cls.endswith("_handle"):
-                continue  # the door was not seen again: its handle stays where it was
-            labels = [n for n, p in out.items() if p.cls == part.cls]
-            for n in labels[1:]:
+            seen = [p.position for p in fresh.values() if p.cls == f"{app.cls}_handle"]
+            doors = [d for d in (_door_from_handle(app.cls, pose, h) for h in seen) if d is not None]
+            door = float(np.median(doors)) if doors else None
+        placed = {p.cls: p for p in model_parts(app, door)}
+        parts = [f"{app.cls}_handle"] + ([f"{app.cls}_knob"] if APPLIANCES[app.cls].has_knob else [])
+        for cls in parts:
+            labels = [n for n, p in out.items() if p.cls == cls]
+            prior = [n for n, p in before.items() if p.cls == cls]
+            keep = prior[0] if prior else (labels[0] if labels else cls)
+            if cls in placed and (door is not None or not cls.endswith("_handle")):
+                value: Percept | None = placed[cls]
+            else:  # the door was not seen again: its handle stays where it was
+                value = before.get(keep, out.get(keep))
+            if value is None:
+                continue
+            for n in labels:
                 del out[n]
-            out[labels[0] if labels else part.cls] = part
+            out[keep] = value
     return out
 
 
@@ -401,7 +418,7 @@ def _clip(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
     return np.array(out).reshape(-1, 2)
 
 
-def _overlapping(a: Percept, b: Percept) -> bool:
+def overlapping(a: Percept, b: Percept) -> bool:
     """Whether two appliances stand in one another: a shape of one (body, or door as fitted)
     covers more than ``FOOTPRINT_SHARE`` of the other's on the floor plan. Neighbours touch at
     most (a door swung against the next appliance grazes it); a misdetection stands inside."""
@@ -476,14 +493,26 @@ class LabelTracker:
             for b in apps:
                 if b is a or any(b is d for d in dropped) or rank(b) > rank(a):
                     continue
-                if _overlapping(a.percept, b.percept):
+                if overlapping(a.percept, b.percept):
                     dropped.append(b)
         self.tracks = [t for t in self.tracks if all(t is not d for d in dropped)]
 
+    def drop_unfitted(self) -> None:
+        """An appliance track whose views were too sparse for a body fit (its pose is the plane of
+        a front) is dropped when another of its class has a fit: a small false detection (a
+        cabinet seen in a patch of wall) must not take the real one's label."""
+        fitted = {t.cls for t in self.tracks if kind_of(t.cls) is Kind.APPLIANCE and t.percept.body is not None}
+        self.tracks = [
+            t
+            for t in self.tracks
+            if not (kind_of(t.cls) is Kind.APPLIANCE and t.percept.body is None and t.cls in fitted)
+        ]
+
     def relabel(self, base: tuple[float, float, float]) -> dict[str, Percept]:
         """Algorithm 1 over everything tracked so far: call once after the first head scan.
-        Overlapping appliances are resolved (``drop_overlapping``) and the appliances' parts
-        placed from their fitted models (``place_parts``) first."""
+        Unfitted and overlapping appliances are resolved (``drop_unfitted``, ``drop_overlapping``)
+        and the appliances' parts placed from their fitted models (``place_parts``) first."""
+        self.drop_unfitted()
         self.drop_overlapping()
         self.place_parts()
         labelled = label_left_to_right(self.tracks, lambda t: t.cls, lambda t: t.percept.position, base)
@@ -559,11 +588,8 @@ class LabelTracker:
                 label = f"{p.cls}{len(same) + 1}" if same else p.cls
             self.tracks.append(_Track(label, p.cls, p, 1))
         # the parts face the way their appliance's fused pose does
-        faces = {t.cls: t.percept.yaw for t in self.tracks if kind_of(t.cls) is Kind.APPLIANCE}
-        for t in self.tracks:
-            owner = _owner(t.cls)
-            if owner in faces and t.percept.yaw != faces[owner]:
-                t.percept = replace(t.percept, yaw=faces[owner])
+        for t, p in zip(self.tracks, _align_parts([t.percept for t in self.tracks])):
+            t.percept = p
         return {t.label: t.percept for t in self.tracks}
 
 

@@ -75,6 +75,9 @@ class WorldState:
     def holds(self, p: Predicate) -> bool:
         if p.name == "on":
             return self.where.get(p.args[0]) == ("on", p.args[1])
+        if p.name == "stacked":
+            a, b = p.args
+            return self.where.get(a) == ("on", b) or self.where.get(b) == ("on", a)
         if p.name == "inside":
             return self.where.get(p.args[0]) == ("inside", p.args[1])
         if p.name == "door_open":

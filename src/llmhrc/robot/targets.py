@@ -19,6 +19,7 @@ from llmhrc.core.geometry import rot_z
 
 PLACE_CLEARANCE = 0.010  # the paper's "_above": 10 mm over the target
 HAND_CLEARANCE = 0.04  # lowest grasp height above the support, so the palm clears it
+SPOT_MARGIN = 0.03  # metres kept clear of a container's walls for the error of its perceived pose
 BOTTOM_DOOR_CLEARANCE = 0.04  # set down this much higher in a cavity behind an open bottom-hinged door
 
 
@@ -72,31 +73,41 @@ def object_bottom(o: SceneObject) -> float:
 
 
 def free_spot(container: SceneObject, scene: Scene, held: Held | None) -> tuple[float, float, float]:
-    """The point over an open container farthest from what already lies in it, and the contents' top."""
+    """The point over an open container farthest from what already lies in it, and the contents' top.
+
+    The spots kept ``SPOT_MARGIN`` further from the walls than an object needs: a perceived
+    container is a few centimetres off, and a spot at the very edge would then be outside it.
+    """
     k = CONTAINERS[container.cls]
     r = 0.04
-    hx, hy = max(0.0, k.radius_x - r - 0.01), max(0.0, k.radius_y - r - 0.01)
+    hx, hy = (max(0.0, h - r - 0.01 - SPOT_MARGIN) for h in (k.radius_x, k.radius_y))
     c = container.p
+    rot = np.array([[np.cos(container.yaw), -np.sin(container.yaw)], [np.sin(container.yaw), np.cos(container.yaw)]])
+
+    def local(o: SceneObject) -> np.ndarray:
+        return rot.T @ (o.p[:2] - c[:2])
+
     contents = [
         o
         for o in scene.objects
         if o.name != container.name
         and (held is None or o.name != held.name)
         and kind_of(o.cls) is Kind.GRASPABLE
-        and abs(o.p[0] - c[0]) <= k.radius_x
-        and abs(o.p[1] - c[1]) <= k.radius_y
+        and abs(local(o)[0]) <= k.radius_x
+        and abs(local(o)[1]) <= k.radius_y
     ]
     if not contents:
         return float(c[0]), float(c[1]), 0.0
     top = max(o.position[2] + o.size[2] / 2 for o in contents)
-    best, best_d = (float(c[0]), float(c[1])), -1.0
+    best, best_d = np.zeros(2), -1.0
     for fx in np.linspace(-1, 1, 5):
         for fy in np.linspace(-1, 1, 5):
-            p = np.array([c[0] + fx * hx, c[1] + fy * hy])
-            d = min(float(np.linalg.norm(p - o.p[:2])) for o in contents)
+            q = np.array([fx * hx, fy * hy])
+            d = min(float(np.linalg.norm(q - local(o))) for o in contents)
             if d > best_d + 1e-9:
-                best, best_d = (float(p[0]), float(p[1])), d
-    return best[0], best[1], float(top)
+                best, best_d = q, d
+    x, y = c[:2] + rot @ best
+    return float(x), float(y), float(top)
 
 
 def resolve(name: str, scene: Scene, *, held: Held | None, workspace_yaw: float) -> Target:

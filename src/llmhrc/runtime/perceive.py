@@ -13,13 +13,14 @@ from typing import Protocol
 import numpy as np
 
 from llmhrc.core import Scene
-from llmhrc.core.catalog import Kind, kind_of
+from llmhrc.core.catalog import CONTAINERS, Kind, kind_of
 from llmhrc.perception.detection import Detector
 from llmhrc.perception.pipeline import (
     LabelTracker,
     Percept,
     align_parts,
     better_fixture,
+    overlapping,
     perceive_frame,
     refresh_parts,
     to_scene,
@@ -106,10 +107,32 @@ def merge_scan(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str
     return align_parts(out)
 
 
-def _kept(old: Percept, new: Percept) -> Percept:
+def _kept(old: Percept, new: Percept, *, near: bool = False) -> Percept:
     """What a label carries on: the fresh percept, except for an appliance (a fixture: it does not
-    move), which keeps the better of its two pose estimates (``better_fixture``)."""
-    return better_fixture(old, new) if kind_of(new.cls) is Kind.APPLIANCE else new
+    move), which keeps the better of its two pose estimates (``better_fixture``), and for a
+    re-detection ``near`` the old place whose view cuts it off at the image's border while the old
+    one did not (a cut-off box's centre is not the object's: a storage box with something in it
+    may be seen only at the border of one frame)."""
+    if kind_of(new.cls) is Kind.APPLIANCE:
+        return better_fixture(old, new)
+    if near and new.truncated and not old.truncated:
+        return old
+    return new
+
+
+def _label_radius(cls: str) -> float:
+    """How near a re-detection must be to keep an object's label: a container's own radius (its
+    estimate from a view at the border of a frame is off by about that much)."""
+    if kind_of(cls) is Kind.CONTAINER:
+        return max(MOVED_LABEL_RADIUS, CONTAINERS[cls].radius_x, CONTAINERS[cls].radius_y)
+    return MOVED_LABEL_RADIUS
+
+
+def _new_fixture(p: Percept, known: dict[str, Percept], *, has_class: bool) -> bool:
+    """Whether an appliance first seen in a later scan is one: of a class not known yet (the first
+    scan sweeps the whole table, so a second microwave mid-command is a misdetection, such as an
+    open door seen from its side) and not where a known appliance stands."""
+    return not has_class and not any(overlapping(p, q) for q in known.values() if kind_of(q.cls) is Kind.APPLIANCE)
 
 
 def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str, Percept]:
@@ -126,10 +149,10 @@ def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[s
         used_new: set[int] = set()
         used_old: set[int] = set()
         for dist, i, j in pairs:
-            if dist <= MOVED_LABEL_RADIUS and i not in used_new and j not in used_old:
+            if dist <= _label_radius(cls) and i not in used_new and j not in used_old:
                 used_new.add(i)
                 used_old.add(j)
-                out[old[j][0]] = _kept(old[j][1], new[i])
+                out[old[j][0]] = _kept(old[j][1], new[i], near=True)
         rest_new = [i for i in range(len(new)) if i not in used_new]
         rest_old = [j for j in range(len(old)) if j not in used_old]
         if len(rest_new) == 1 and len(rest_old) == 1:  # the one that moved
@@ -137,6 +160,8 @@ def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[s
             rest_new, rest_old = [], []
         for j in rest_old:  # not seen this time: where it was last seen
             out[old[j][0]] = old[j][1]
+        if kind_of(cls) is Kind.APPLIANCE:
+            rest_new = [i for i in rest_new if _new_fixture(new[i], known, has_class=bool(old))]
         taken = set(out) | set(known)
         for i in rest_new:
             if not old and len(rest_new) == 1:

@@ -38,6 +38,7 @@ FOLLOW_BASE_COST = 0.02
 FOLLOW_START_TOLERANCE = 0.05  # a trajectory must start this close to the hand, metres
 COLLISION_DEPTH = 0.003  # penetration that counts as a collision in follow's check, metres
 GRIPPER_EVENT_STEP = 0.01  # a commanded gripper width this far from the current command is a gripper event
+CLOSE_SWEEP_MARGIN = 0.45  # radians: close_move starts its sweep this much wider than the door is seen
 
 
 @dataclass(frozen=True)
@@ -864,6 +865,10 @@ class SimHSR:
         theta0 = float((theta0 + np.pi) % (2 * np.pi) - np.pi)
         if theta0 < 0.06:
             return MotionResult.success("already closed")
+        # a perceived open door's angle is often tens of degrees short (seen nearly edge-on); the
+        # sweep starts wider, as far as the door can go: from past the door the hand meets its
+        # outer face on the way in, whereas a start short of it would run into the door
+        theta0 = min(g.open_limit - 0.03, theta0 + CLOSE_SWEEP_MARGIN)
         rc = 0.55 * g.door_width
         p0 = np.array([-g.door_thickness, g.width / 2.0 - rc, 0.0])
         n0 = np.array([-1.0, 0.0, 0.0])

@@ -129,6 +129,9 @@ def holds(world: World, p: Predicate) -> tuple[bool, str]:
         ang = knob_angle(world, a)
         return ang >= KNOB_ON, "" if ang >= KNOB_ON else f"{a} not powered on (knob at {np.degrees(ang):.0f} deg)"
     a, b = p.args
+    if p.name == "stacked":
+        ok = any(on_top_of(world, x, y) and upright(world, x, 30.0) for x, y in ((a, b), (b, a)))
+        return ok, "" if ok else f"neither of {a} and {b} is on the other"
     if p.name == "inside":
         ok = inside_appliance(world, a, b) if b in APPLIANCES else on_top_of(world, a, b, inside=True)
         return ok, "" if ok else f"{a} is not in the {b}"
@@ -148,7 +151,7 @@ STARTS_OPEN = np.radians(88.0)  # the door angle of tasks that begin with a door
 
 def _put_stack_goal(scene: Scene) -> Goal:
     cups = sorted(o.name for o in scene.of_class("cup"))
-    return (P("on", ("apple", "plate")), P("on", (cups[0], cups[1])))
+    return (P("on", ("apple", "plate")), P("stacked", (cups[0], cups[1])))
 
 
 def _heat_goal(appliance: str) -> Callable[[Scene], Goal]:

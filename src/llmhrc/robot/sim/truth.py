@@ -30,7 +30,8 @@ def true_scene(world: World) -> Scene:
         else:
             k = CONTAINERS[p.cls]
             size = (2 * k.radius_x, 2 * k.radius_y, k.height)
-        objs.append(SceneObject(name, p.cls, (float(c[0]), float(c[1]), float(c[2])), size))
+        yaw = _yaw(world.body_mat(name)) if p.cls in CONTAINERS else 0.0  # a box's turn on the table
+        objs.append(SceneObject(name, p.cls, (float(c[0]), float(c[1]), float(c[2])), size, yaw))
     for a in world.spec.appliances:
         g = APPLIANCES[a]
         pos = world.body_pos(a)
