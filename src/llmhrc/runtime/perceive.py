@@ -64,7 +64,9 @@ class ScanPerceiver:
     command: each keeps the best estimate of its pose so far (``better_fixture``: the pose that
     explains both scans' views, else the better pinned-down one), while handles and knobs are
     read afresh (a handle moves with its door): from the kept pose with the door angle read
-    from this scan's views (``refresh_parts``), facing the way the kept estimate does.
+    from this scan's views (``refresh_parts``), facing the way the kept estimate does. An
+    appliance of a class already known that shows up in a later scan is a misdetection and is
+    left out; a view cut off at the frame's border does not move an object seen whole before.
     """
 
     detector: Detector
