@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from llmhrc.core import Failure, MotionCall, Plan, SubTask
+from llmhrc.perception.detectors import make_detector
+from llmhrc.perception.pipeline import to_scene
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimHSR
 from llmhrc.robot.sim.tasks import TASKS
@@ -276,3 +278,47 @@ def test_a_second_microwave_seen_mid_command_is_a_misdetection_and_gets_no_label
     assert sorted(out) == ["microwave"]
     out = carry_labels(known, {"oven": app("oven", 1.0, -0.3)})  # a class the first scan missed is new
     assert sorted(out) == ["microwave", "oven"]
+
+
+def test_a_container_seen_far_from_where_it_stood_is_not_taken_for_it():
+    from llmhrc.perception.pipeline import Percept
+
+    def p(cls, x, y):
+        pos = np.array([x, y, 0.77])
+        return Percept(cls, 0.4, (0, 0, 1, 1), pos, pos, (0.26, 0.32, 0.1))
+
+    # the box full of bottles goes unseen; a weak detection 0.8 m away must not become it
+    known = {"storage_box": p("storage_box", 1.15, -0.55), "cup": p("cup", 1.1, -0.96)}
+    out = carry_labels(known, {"storage_box": p("storage_box", 1.28, -1.37), "cup": p("cup", 1.1, -0.96)})
+    assert out["storage_box"].position[1] == pytest.approx(-0.55)
+    assert out["storage_box2"].position[1] == pytest.approx(-1.37)
+
+
+def test_the_executor_tells_the_perceiver_where_it_put_what_it_carried():
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.perceive import ScanPerceiver
+    from llmhrc.skills.templates import paper_plan
+
+    class Blind(ScanPerceiver):
+        """Sees the first scan only, as if the box hid everything put into it afterwards."""
+
+        def scene(self, robot):
+            if not self.known:
+                return super().scene(robot)
+            return to_scene(self.known)
+
+    with SimHSR(TASKS["clean_table"].scene_spec(3)) as robot:
+        perceiver = Blind(make_detector("segmentation"))
+        plan = paper_plan("clean_table", true_scene(robot.world), [])
+        carried = plan.subtasks[0].calls[1].args[0]  # move_to_position(bottle1)
+        perceiver.scene(robot)
+        table = perceiver.known[carried].position.copy()
+        out = Executor(robot, perceiver).run(Plan(plan.subtasks[:1]))
+        robot.settle(0.3)
+        truth = true_scene(robot.world)
+    assert out.status == "done", out.detail
+    now = perceiver.known[carried].position
+    box = truth.get("storage_box").p
+    assert np.linalg.norm(table[:2] - box[:2]) > 0.2  # it was taken from the table …
+    assert min(np.linalg.norm(now - o.p) for o in truth.of_class("bottle")) < 0.03  # … and is known in the box
+    assert np.linalg.norm(now[:2] - box[:2]) < 0.1

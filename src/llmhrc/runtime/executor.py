@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult, Plan, Scene, SceneObject
-from llmhrc.core.catalog import Kind
+from llmhrc.core.catalog import CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
+from llmhrc.core.geometry import rot_z
 from llmhrc.perception.obstacles import free_place, obstacles_between
 from llmhrc.robot.base import Robot
 from llmhrc.runtime.control import RunControl, StoppedError
@@ -79,6 +80,24 @@ def reach_target(call: MotionCall) -> str | None:
     return None
 
 
+def resting_bottom(scene: Scene, label: str, xy: np.ndarray, released: float) -> float:
+    """Where the bottom of ``label``, let go with its bottom at ``released`` over ``xy``, comes to
+    rest: on the highest support under it (a container's floor, an object's top, the table)."""
+    supports = [TABLE_HEIGHT]
+    for o in scene.objects:
+        if o.name == label:
+            continue
+        local = rot_z(-o.yaw)[:2, :2] @ (np.asarray(xy, float) - o.p[:2])
+        bottom = o.position[2] - o.size[2] / 2
+        if o.cls in CONTAINERS:
+            k = CONTAINERS[o.cls]
+            if abs(local[0]) <= k.radius_x and abs(local[1]) <= k.radius_y:
+                supports.append(bottom + k.floor)
+        elif o.cls in GRASPABLES and float(np.hypot(*local)) <= GRASPABLES[o.cls].radius:
+            supports.append(bottom + o.size[2])
+    return min(released, max(supports))
+
+
 class Executor:
     """Runs plans on ``robot`` with scenes from ``perceiver``; events go to ``bus``.
 
@@ -110,6 +129,8 @@ class Executor:
         self.check_obstacles = check_obstacles
         self.scene: Scene | None = None
         self._upcoming: list[str] = []
+        self._reached: str | None = None  # the object the last plan call reached for
+        self._carrying: tuple[str, float] | None = None  # (label, grasp height) of what the hand took
 
     # ------------------------------------------------------------------------------------------
 
@@ -174,6 +195,7 @@ class Executor:
                         detail=res.detail,
                         seconds=round(res.duration, 2),
                     )
+                    self._note_carry(call, target, scene)
         except StoppedError as s:
             self._hold()
             latency = self.control.stop_latency_ms()
@@ -194,6 +216,26 @@ class Executor:
         if not res.ok and call.name == DMP_PUBLISH.name and res.failure is not Failure.STOPPED:
             return MotionResult.failed(Failure.DMP_FAILED, res.detail, res.duration)
         return res
+
+    def _note_carry(self, call: MotionCall, target: str | None, scene: Scene) -> None:
+        """Follow what the hand takes and puts down, and tell the perceiver where it was put
+        (``placed``): an object put where the head cannot see it (deep in a box, behind a door)
+        would otherwise stay, for perception, where it was last seen."""
+        if target is not None:
+            self._reached = target
+        if call.name != "gripper_control":
+            return
+        held = getattr(self.robot, "held", None)
+        if held is not None and self._carrying is None and self._reached in scene:
+            self._carrying = (self._reached, float(held.grasp_height))
+        elif held is None and self._carrying is not None:
+            label, lift = self._carrying
+            self._carrying = None
+            placed = getattr(self.perceiver, "placed", None)
+            if placed is not None and label in scene:
+                hand = self.robot.end_effector_pose().p
+                bottom = resting_bottom(scene, label, hand[:2], float(hand[2]) - lift)
+                placed(label, (float(hand[0]), float(hand[1]), bottom + scene.get(label).size[2] / 2))
 
     def _hold(self) -> None:
         hold: Callable[[], None] | None = getattr(self.robot, "hold", None)

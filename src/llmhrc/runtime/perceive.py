@@ -7,7 +7,7 @@ the head camera and detects (YOLO, or the simulator's segmentation as a referenc
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -83,6 +83,13 @@ class ScanPerceiver:
         self.known = {}
         self.last = None
 
+    def placed(self, label: str, position: tuple[float, float, float]) -> None:
+        """The robot put ``label`` down at ``position``: until a scan sees it again, it is there
+        (not where it was last seen, on the table it was taken from)."""
+        if label in self.known:
+            p = np.asarray(position, float)
+            self.known[label] = replace(self.known[label], position=p, surface=p, truncated=False)
+
     def scene(self, robot: object) -> Scene:
         result = scan_scene(robot, self.detector, offsets=self.offsets)
         self.last = result
@@ -157,7 +164,9 @@ def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[s
                 out[old[j][0]] = _kept(old[j][1], new[i], near=True)
         rest_new = [i for i in range(len(new)) if i not in used_new]
         rest_old = [j for j in range(len(old)) if j not in used_old]
-        if len(rest_new) == 1 and len(rest_old) == 1:  # the one that moved
+        # the one that moved (a container is not: the basic library cannot pick one up, so one
+        # seen far from where it was is another, or a misdetection)
+        if len(rest_new) == 1 and len(rest_old) == 1 and kind_of(cls) is not Kind.CONTAINER:
             out[old[rest_old[0]][0]] = _kept(old[rest_old[0]][1], new[rest_new[0]])
             rest_new, rest_old = [], []
         for j in rest_old:  # not seen this time: where it was last seen
