@@ -2,6 +2,7 @@
 
 import pytest
 
+from llmhrc.core.goals import Predicate
 from llmhrc.evaluation.planning import default_skills
 from llmhrc.planner.feasibility import check
 from llmhrc.robot.sim.tasks import TASKS, instance
@@ -16,7 +17,12 @@ PAPER_SKILLS = load_skill_declarations(default_skills())
 def test_the_templates_goals_are_the_simulators_task_goals(task_id, seed):
     inst = instance(task_id, seed)
     plan = paper_plan(task_id, inst.scene)
-    assert set(plan.goal) == set(inst.goal)
+
+    def entailed(p):  # "stack the cups" is met by either cup on the other; the template names one
+        flips = {Predicate("on", p.args), Predicate("on", p.args[::-1])} if p.name == "stacked" else set()
+        return p in plan.goal or bool(flips & set(plan.goal))
+
+    assert len(plan.goal) == len(inst.goal) and all(entailed(p) for p in inst.goal)
 
 
 def test_put_expands_into_the_papers_instructive_example():
