@@ -39,28 +39,6 @@ class ContainerFit:
     inliers: float
 
 
-def _points(
-    cls: str,
-    depth: np.ndarray,
-    K: np.ndarray,
-    T_cw: np.ndarray,
-    box: tuple[float, float, float, float],
-    mask: np.ndarray | None,
-    guess: np.ndarray,
-    support: float,
-    band: tuple[float, float],
-) -> np.ndarray:
-    c = CONTAINERS[cls]
-    pw, valid, us, vs = grid_points(depth, K, T_cw, box, stride=2)
-    if mask is not None:
-        valid &= mask[vs, us]
-    p = pw[valid]
-    z = p[:, 2] - support
-    reach = SEARCH_RADIUS * max(c.radius_x, c.radius_y)
-    keep = (z > band[0]) & (z < c.height + band[1]) & (np.linalg.norm(p[:, :2] - guess[:2], axis=1) < reach)
-    return p[keep, :2]
-
-
 def _perimeter_distance(q: np.ndarray, rx: float, ry: float) -> np.ndarray:
     """Distance of local points ``q`` (n, 2) to the outline of the rectangle [-rx, rx] × [-ry, ry]."""
     a = np.abs(q) - np.array([rx, ry])
@@ -69,7 +47,7 @@ def _perimeter_distance(q: np.ndarray, rx: float, ry: float) -> np.ndarray:
     return np.where((a[:, 0] > 0) | (a[:, 1] > 0), outside, inside)
 
 
-def _rectangle(pts: np.ndarray, rx: float, ry: float, guess: np.ndarray) -> ContainerFit | None:
+def _rectangle(pts: np.ndarray, rx: float, ry: float, guess: np.ndarray) -> ContainerFit:
     def residuals(v: np.ndarray) -> np.ndarray:
         cs, sn = np.cos(v[2]), np.sin(v[2])
         d = pts - v[:2]
@@ -106,23 +84,25 @@ def fit_container(
     are at the container's height, or when the fit lands implausibly far from the guess.
     """
     c = CONTAINERS[cls]
-    if np.isclose(c.radius_x, c.radius_y):
-        if c.height > FLAT * c.radius_x:
-            return None  # a bowl: its front wall faces the camera, and the guess is good (< 1 cm)
-        # flat: the middle of its top, seen from its near rim to its far one
-        pts = _points(cls, depth, K, T_cw, box, mask, guess, support, (0.004, WALL_BAND[1]))
-        if len(pts) < MIN_POINTS:
-            return None
+    flat = c.height <= FLAT * c.radius_x
+    if np.isclose(c.radius_x, c.radius_y) and not flat:
+        return None  # a bowl: its front wall faces the camera, and the guess is good (< 1 cm)
+    pw, valid, us, vs = grid_points(depth, K, T_cw, box, stride=2)
+    if mask is not None:
+        valid &= mask[vs, us]
+    p = pw[valid]
+    # a plate: its top; a box: its walls (not its floor, nor what stands in it above the rim)
+    low = 0.004 if flat else WALL_BAND[0]
+    z = p[:, 2] - support
+    near = np.linalg.norm(p[:, :2] - guess[:2], axis=1) < SEARCH_RADIUS * max(c.radius_x, c.radius_y)
+    pts = p[(z > low) & (z < c.height + WALL_BAND[1]) & near, :2]
+    if len(pts) < MIN_POINTS:
+        return None
+    if flat:  # the middle of its top, seen from its near rim to its far one
         lo, hi = np.percentile(pts, [2, 98], axis=0)
-        x, y = (lo + hi) / 2
-        fit = ContainerFit(float(x), float(y), 0.0, 1.0)
+        fit = ContainerFit(float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2), 0.0, 1.0)
     else:
-        pts = _points(cls, depth, K, T_cw, box, mask, guess, support, WALL_BAND)
-        if len(pts) < MIN_POINTS:
-            return None
         fit = _rectangle(pts, c.radius_x, c.radius_y, guess)
-        if fit is None:
-            return None
     if np.hypot(fit.x - guess[0], fit.y - guess[1]) > MAX_SHIFT:
         return None
     return fit
