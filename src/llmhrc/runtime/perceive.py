@@ -47,7 +47,8 @@ class ScanResult:
 
 
 class Perceiver(Protocol):
-    """Where the executor's scene comes from."""
+    """Where the executor's scene comes from. One that remembers what it saw may also have
+    ``placed(label, position)``, which the executor calls when the hand puts an object down."""
 
     name: str
 
