@@ -72,6 +72,18 @@ def object_bottom(o: SceneObject) -> float:
     return float(o.position[2] - o.size[2] / 2.0)
 
 
+def local_xy(obj: SceneObject, xy: np.ndarray) -> np.ndarray:
+    """World point ``xy`` in ``obj``'s own horizontal frame (its centre, turned by its yaw)."""
+    return rot_z(-obj.yaw)[:2, :2] @ (np.asarray(xy, float)[:2] - obj.p[:2])
+
+
+def in_container(container: SceneObject, xy: np.ndarray) -> bool:
+    """Whether world point ``xy`` lies within ``container``'s walls."""
+    k = CONTAINERS[container.cls]
+    q = local_xy(container, xy)
+    return abs(q[0]) <= k.radius_x and abs(q[1]) <= k.radius_y
+
+
 def free_spot(container: SceneObject, scene: Scene, held: Held | None) -> tuple[float, float, float]:
     """The point over an open container farthest from what already lies in it, and the contents' top.
 
@@ -82,31 +94,26 @@ def free_spot(container: SceneObject, scene: Scene, held: Held | None) -> tuple[
     r = 0.04
     hx, hy = (max(0.0, h - r - 0.01 - SPOT_MARGIN) for h in (k.radius_x, k.radius_y))
     c = container.p
-    rot = np.array([[np.cos(container.yaw), -np.sin(container.yaw)], [np.sin(container.yaw), np.cos(container.yaw)]])
-
-    def local(o: SceneObject) -> np.ndarray:
-        return rot.T @ (o.p[:2] - c[:2])
-
     contents = [
         o
         for o in scene.objects
         if o.name != container.name
         and (held is None or o.name != held.name)
         and kind_of(o.cls) is Kind.GRASPABLE
-        and abs(local(o)[0]) <= k.radius_x
-        and abs(local(o)[1]) <= k.radius_y
+        and in_container(container, o.p)
     ]
     if not contents:
         return float(c[0]), float(c[1]), 0.0
     top = max(o.position[2] + o.size[2] / 2 for o in contents)
+    inside = [local_xy(container, o.p) for o in contents]
     best, best_d = np.zeros(2), -1.0
     for fx in np.linspace(-1, 1, 5):
         for fy in np.linspace(-1, 1, 5):
             q = np.array([fx * hx, fy * hy])
-            d = min(float(np.linalg.norm(q - local(o))) for o in contents)
+            d = min(float(np.linalg.norm(q - p)) for p in inside)
             if d > best_d + 1e-9:
                 best, best_d = q, d
-    x, y = c[:2] + rot @ best
+    x, y = c[:2] + rot_z(container.yaw)[:2, :2] @ best
     return float(x), float(y), float(top)
 
 

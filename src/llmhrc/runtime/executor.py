@@ -19,9 +19,9 @@ import numpy as np
 from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult, Plan, Scene, SceneObject
 from llmhrc.core.catalog import CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
-from llmhrc.core.geometry import rot_z
 from llmhrc.perception.obstacles import free_place, obstacles_between
 from llmhrc.robot.base import Robot
+from llmhrc.robot.targets import in_container, local_xy
 from llmhrc.runtime.control import RunControl, StoppedError
 from llmhrc.runtime.events import EventBus, EventKind
 from llmhrc.runtime.perceive import Perceiver
@@ -87,13 +87,11 @@ def resting_bottom(scene: Scene, label: str, xy: np.ndarray, released: float) ->
     for o in scene.objects:
         if o.name == label:
             continue
-        local = rot_z(-o.yaw)[:2, :2] @ (np.asarray(xy, float) - o.p[:2])
         bottom = o.position[2] - o.size[2] / 2
         if o.cls in CONTAINERS:
-            k = CONTAINERS[o.cls]
-            if abs(local[0]) <= k.radius_x and abs(local[1]) <= k.radius_y:
-                supports.append(bottom + k.floor)
-        elif o.cls in GRASPABLES and float(np.hypot(*local)) <= GRASPABLES[o.cls].radius:
+            if in_container(o, xy):
+                supports.append(bottom + CONTAINERS[o.cls].floor)
+        elif o.cls in GRASPABLES and float(np.hypot(*local_xy(o, xy))) <= GRASPABLES[o.cls].radius:
             supports.append(bottom + o.size[2])
     return min(released, max(supports))
 

@@ -138,11 +138,10 @@ def _label_radius(cls: str) -> float:
     return MOVED_LABEL_RADIUS
 
 
-def _new_fixture(p: Percept, known: dict[str, Percept], *, has_class: bool) -> bool:
-    """Whether an appliance first seen in a later scan is one: of a class not known yet (the first
-    scan sweeps the whole table, so a second microwave mid-command is a misdetection, such as an
-    open door seen from its side) and not where a known appliance stands."""
-    return not has_class and not any(overlapping(p, q) for q in known.values() if kind_of(q.cls) is Kind.APPLIANCE)
+def _new_fixture(p: Percept, known: dict[str, Percept]) -> bool:
+    """Whether an appliance of a class not known yet, first seen in a later scan, is one: not
+    where a known appliance stands."""
+    return not any(overlapping(p, q) for q in known.values() if kind_of(q.cls) is Kind.APPLIANCE)
 
 
 def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str, Percept]:
@@ -172,8 +171,9 @@ def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[s
             rest_new, rest_old = [], []
         for j in rest_old:  # not seen this time: where it was last seen
             out[old[j][0]] = old[j][1]
-        if kind_of(cls) is Kind.APPLIANCE:
-            rest_new = [i for i in rest_new if _new_fixture(new[i], known, has_class=bool(old))]
+        if kind_of(cls) is Kind.APPLIANCE:  # the first scan swept the whole table: a second
+            # microwave mid-command is a misdetection (an open door seen from its side)
+            rest_new = [] if old else [i for i in rest_new if _new_fixture(new[i], known)]
         taken = set(out) | set(known)
         for i in rest_new:
             if not old and len(rest_new) == 1:
