@@ -135,7 +135,7 @@ def test_a_malformed_example_file_names_its_bad_line(tmp_path):
     bad.write_text(
         '{"resolved": "put cup on plate", "skills": ["put(cup, plate)"], "task": "put_stack", "seed": 1}\n{oops\n'
     )
-    with pytest.raises(ValueError, match=r"train.jsonl:2 is not a corpus example"):
+    with pytest.raises(ValueError, match=r"train.jsonl line 2 is not valid JSON"):
         ExampleBank.from_file(bad, "trigram")
     with pytest.raises(FileNotFoundError, match="llmhrc planner corpus"):
         ExampleBank.from_file(tmp_path / "missing.jsonl")

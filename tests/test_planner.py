@@ -267,3 +267,81 @@ def test_retrieved_examples_are_shown_as_earlier_turns(warm):
     roles = [m["role"] for m in srv.requests[0]["messages"]]
     assert roles == ["system", "user", "assistant", "user"]
     assert srv.requests[0]["messages"][1]["content"] == "open the oven"
+
+
+class _Trickle:
+    """A raw HTTP server that sends its headers, then one byte of body every ``period_s``: for ever."""
+
+    def __init__(self, period_s: float) -> None:
+        import threading
+
+        self.period_s = period_s
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(4)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    @property
+    def base_url(self) -> str:
+        return f"http://127.0.0.1:{self.sock.getsockname()[1]}/v1"
+
+    def _serve(self) -> None:
+        import time
+
+        self.sock.settimeout(0.2)
+        while not self.stop.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                continue
+            with conn:
+                conn.settimeout(2.0)
+                try:
+                    conn.recv(65536)
+                    conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 100000\r\n\r\n")
+                    while not self.stop.is_set():
+                        conn.sendall(b" ")
+                        time.sleep(self.period_s)
+                except OSError:
+                    continue
+
+    def close(self) -> None:
+        self.stop.set()
+        self.sock.close()
+        self.thread.join(5.0)
+
+
+def test_the_timeout_is_one_deadline_even_for_a_server_that_trickles_bytes():
+    import time
+
+    server = _Trickle(period_s=0.3)
+    try:
+        backend = OpenAICompatibleBackend(OpenAIConfig(server.base_url, "m", timeout_s=2.0, max_retries=2))
+        t0 = time.monotonic()
+        with pytest.raises(LLMTimeoutError) as info:
+            backend.complete([{"role": "user", "content": "hi"}])
+        took = time.monotonic() - t0
+    finally:
+        server.close()
+    assert took < 3.0, took  # once: 185 s for a 5-s timeout, as each byte reset a per-read timeout
+    message = str(info.value)
+    assert "was still sending its reply" in message and "within 2 s" in message
+    assert "cannot reach" not in message
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("[" * 100_000, "nests too deeply"),
+        ('{"choices": [{"message": {"content": "x"}}], "usage": ' + "1" * 5000 + "}", "too long"),
+        ('{"choices": []}', "without choices"),
+        ('{"choices": [{"message": {"content": 42}}]}', "content is not text"),
+    ],
+)
+def test_a_hostile_reply_is_a_clear_response_error(body, message):
+    with RecordedServer([Reply(raw_body=body)]) as srv:
+        backend = OpenAICompatibleBackend(OpenAIConfig(srv.base_url, "m", timeout_s=5, max_retries=0))
+        with pytest.raises(LLMResponseError, match=message):
+            backend.complete([{"role": "user", "content": "hi"}])

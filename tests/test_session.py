@@ -142,7 +142,9 @@ def test_a_failed_step_holds_the_robot_and_asks_for_help(tmp_path):
         s.submit("warm up the apple")
         assert s.wait(60) == "review"
         assert not s.status()["feasible"]
-        s.approve()
+        with pytest.raises(SessionError, match="not feasible"):
+            s.approve()  # a rejected plan runs only when the person chooses to (tests/test_session_guards.py)
+        s.approve_anyway()
         assert s.wait(120) == "needs_help"
         st = s.status()
         assert st["help"]["subtask"] == 0 and "teach" in st["help"]["options"]

@@ -27,6 +27,8 @@ from llmhrc.ui import create_app
 from llmhrc.ui.auth import ENV_VAR, WS_CLOSE_UNAUTHORIZED, resolve_token, token_matches
 
 TOKEN = "test-token-0123456789"
+BASE = "http://127.0.0.1:8765"
+WS = "ws://127.0.0.1:8765/ws"  # the test client's websocket URLs default to host "testserver", which is refused
 GOOD = {"Authorization": f"Bearer {TOKEN}"}
 PLAN = {
     "subtasks": [
@@ -109,7 +111,7 @@ class FakeSession:
         self._record("teach_stop")
         return {"skills": ["open_oven_handle"], "segments": [2.5]}
 
-    def teach_save(self, names: dict[str, str] | None = None) -> dict[str, Any]:
+    def teach_save(self, names: dict[str, str] | None = None, replace: bool = False) -> dict[str, Any]:
         self._record("teach_save", names)
         return {"skills": list((names or {"open_oven_handle": "open_oven_handle"}).values())}
 
@@ -135,7 +137,7 @@ def session(tmp_path: Path) -> FakeSession:
 
 @pytest.fixture
 def client(session: FakeSession):
-    with TestClient(create_app(session, TOKEN)) as c:
+    with TestClient(create_app(session, TOKEN), base_url=BASE) as c:
         yield c
 
 
@@ -269,7 +271,7 @@ def test_teach_stop_returns_the_proposal_with_the_suggested_names(client):
 
 def test_the_websocket_without_the_token_is_closed_with_4401_and_nothing_moves(client, session):
     for query in ("", "?token=wrong"):
-        with client.websocket_connect(f"/ws{query}") as ws:
+        with client.websocket_connect(f"{WS}{query}") as ws:
             with pytest.raises(WebSocketDisconnect) as closed:
                 ws.receive_text()
         assert closed.value.code == WS_CLOSE_UNAUTHORIZED
@@ -278,7 +280,7 @@ def test_the_websocket_without_the_token_is_closed_with_4401_and_nothing_moves(c
 
 def test_the_websocket_sends_the_history_then_live_events(client, session):
     session.bus.emit(EventKind.MESSAGE, text="before")
-    with client.websocket_connect(f"/ws?token={TOKEN}") as ws:
+    with client.websocket_connect(f"{WS}?token={TOKEN}") as ws:
         first = json.loads(ws.receive_text())
         assert first["kind"] == "message" and first["text"] == "before"
         session.bus.emit(EventKind.PAUSED)
@@ -286,7 +288,7 @@ def test_the_websocket_sends_the_history_then_live_events(client, session):
 
 
 def test_teleop_messages_over_the_websocket_reach_the_session(client, session):
-    with client.websocket_connect("/ws", headers=GOOD) as ws:
+    with client.websocket_connect(WS, headers=GOOD) as ws:
         ws.send_text(json.dumps({"type": "teleop", "vx": 0.05, "wz": 0.2}))
         ws.send_text(json.dumps({"type": "teleop", "vx": 9.0}))
         reply = json.loads(ws.receive_text())
@@ -297,11 +299,11 @@ def test_teleop_messages_over_the_websocket_reach_the_session(client, session):
 
 
 def test_a_teleoperating_browser_that_disconnects_ends_the_demonstration(client, session):
-    with client.websocket_connect("/ws", headers=GOOD) as ws:
+    with client.websocket_connect(WS, headers=GOOD) as ws:
         ws.send_text(json.dumps({"type": "ping"}))
         assert json.loads(ws.receive_text()) == {"kind": "pong"}
     assert session.moved() == []  # a watcher that never drove the robot may come and go
-    with client.websocket_connect("/ws", headers=GOOD) as ws:
+    with client.websocket_connect(WS, headers=GOOD) as ws:
         ws.send_text(json.dumps({"type": "teleop", "vz": 0.05}))
         ws.send_text(json.dumps({"type": "ping"}))
         assert json.loads(ws.receive_text()) == {"kind": "pong"}
@@ -381,7 +383,7 @@ def test_the_token_comes_from_the_argument_then_the_environment_else_it_is_gener
     monkeypatch.delenv(ENV_VAR)
     a, b = resolve_token(), resolve_token()
     assert a != b and len(a) >= 30
-    with pytest.raises(ValueError, match="at least 8"):
+    with pytest.raises(ValueError, match="at least 16"):
         resolve_token("short")
 
 
@@ -389,3 +391,217 @@ def test_token_matching_is_exact():
     assert token_matches(TOKEN, TOKEN)
     assert not token_matches(None, TOKEN) and not token_matches("", TOKEN)
     assert not token_matches(TOKEN + "x", TOKEN) and not token_matches("tést", TOKEN)
+
+
+# --- issue 15: malformed websocket frames (item 7) ----------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("send", "expected"),
+    [
+        (lambda ws: ws.send_bytes(b"\x00\x01binary"), "binary frames are not read"),
+        (lambda ws: ws.send_text("[" * 10_000), "nests too deeply"),
+        (lambda ws: ws.send_text('{"type": "teleop", "vx": [[[[[1]]]]]}'), "nests too deeply"),
+        (lambda ws: ws.send_text('{"type": "teleop", "vx": ' + "9" * 5000 + "}"), "too long"),
+        (lambda ws: ws.send_text('{"type": "teleop", "vx": NaN}'), "NaN is not a number"),
+        (lambda ws: ws.send_text("x" * 20_000), "at most 16384 characters"),
+        (lambda ws: ws.send_text('{"type": ["a", {"b": 1}]}'), "unknown websocket message type"),
+        (lambda ws: ws.send_text('{"type": "teleop", "vx": "fast"}'), ""),
+        (lambda ws: ws.send_text('{"type": "teleop", "gripper": {"a": 1}}'), ""),
+    ],
+)
+def test_a_malformed_frame_gets_an_error_reply_and_the_connection_and_teaching_go_on(client, session, send, expected):
+    with client.websocket_connect(WS, headers=GOOD) as ws:
+        ws.send_text(json.dumps({"type": "teleop", "vx": 0.05}))  # this connection is teaching
+        send(ws)
+        reply = json.loads(ws.receive_text())
+        assert reply["kind"] == "error" and expected in reply["detail"], reply
+        assert len(reply["detail"]) < 400
+        ws.send_text(json.dumps({"type": "ping"}))
+        assert json.loads(ws.receive_text()) == {"kind": "pong"}
+        ws.send_text(json.dumps({"type": "teleop", "vz": 0.02}))
+        ws.send_text(json.dumps({"type": "ping"}))
+        assert json.loads(ws.receive_text()) == {"kind": "pong"}
+    assert [n for n in session.moved() if n != "teleop_lost"] == ["teleop", "teleop"]
+
+
+# --- issue 15: API details (item 10) -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("command", "message"),
+    [
+        ("\x01\x02\x03", "control character (U+0001)"),
+        ("warm up\x00 the apple", "control character (U+0000)"),
+        ("   \t  ", "empty"),
+        ("?!…", "has no words"),
+    ],
+)
+def test_a_command_that_is_not_plain_text_is_refused_before_the_session(client, session, command, message):
+    res = client.post("/api/command", json={"command": command}, headers=GOOD)
+    assert res.status_code == 422 and message in res.text, res.text
+    assert session.moved() == []
+
+
+def test_a_lone_surrogate_is_refused_with_a_message_not_a_codec_error(client, session):
+    body = b'{"command": "warm up \\ud800 the apple"}'
+    res = client.post("/api/command", content=body, headers={**GOOD, "Content-Type": "application/json"})
+    assert res.status_code == 422 and "valid string" in res.text and "unicode" in res.text, res.text
+    assert "codec" not in res.text and "surrogates not allowed" not in res.text
+    assert session.moved() == []
+
+
+def test_a_422_never_echoes_the_input(client, session):
+    huge = {"kind": "replace", "subtask": "x" * 50_000, "call": 0}
+    res = client.post("/api/plan", json=huge, headers=GOOD)
+    assert res.status_code == 422 and len(res.content) < 1024 and "xxxx" not in res.text
+    res = client.post("/api/command", json={"command": "a" * 1001}, headers=GOOD)
+    assert res.status_code == 422 and len(res.content) < 1024 and "aaaa" not in res.text
+
+
+def test_an_oversized_body_is_413_before_it_is_read(client, session):
+    res = client.post(
+        "/api/command", content=b"{" + b" " * (1 << 20) + b"}", headers={**GOOD, "Content-Type": "application/json"}
+    )
+    assert res.status_code == 413 and len(res.content) < 200
+    assert session.moved() == []
+
+
+def test_teach_save_takes_a_replace_flag_and_bounds_its_names(client, session):
+    res = client.post("/api/teach/save", json={"names": {"a": "b"}, "replace": True}, headers=GOOD)
+    assert res.status_code == 200 and session.calls[-1] == ("teach_save", ({"a": "b"},))
+    many = {f"n{i}": f"m{i}" for i in range(17)}
+    assert client.post("/api/teach/save", json={"names": many}, headers=GOOD).status_code == 422
+
+
+# --- issue 15: auth hardening (item 11) ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bad", [" " * 8, " " * 20, "short-token", "with spaces in it ok", "tab\there-0123456789"])
+def test_a_weak_or_blank_token_is_refused(monkeypatch, bad):
+    with pytest.raises(ValueError):
+        resolve_token(bad)
+    monkeypatch.setenv(ENV_VAR, bad)
+    with pytest.raises(ValueError):
+        resolve_token()
+
+
+def test_the_token_may_come_from_a_file(tmp_path):
+    f = tmp_path / "token"
+    f.write_text("file-token-0123456789abc\n")
+    assert resolve_token(None, f) == "file-token-0123456789abc"
+    f.write_text("short\n")
+    with pytest.raises(ValueError, match="at least 16"):
+        resolve_token(None, f)
+    with pytest.raises(ValueError, match="cannot read the token file"):
+        resolve_token(None, tmp_path / "missing")
+
+
+@pytest.mark.parametrize(("method", "path", "body", "name", "args"), ENDPOINTS, ids=IDS)
+def test_the_token_in_the_query_opens_only_the_image_routes(client, session, method, path, body, name, args):
+    res = _request(client, method, path, body, params={"token": TOKEN})
+    if path == "/api/camera.jpg":
+        assert res.status_code in (200, 204)
+    else:
+        assert res.status_code == 401 and session.moved() == []
+
+
+def test_the_token_in_the_query_opens_the_skill_plot_route(client, session):
+    with DMPLibrary.open(session.library.path) as lib:
+        lib.save(_skill())
+    assert client.get("/api/skills/open_oven_handle/plot.png", params={"token": TOKEN}).status_code == 200
+    assert client.get("/api/skills", params={"token": TOKEN}).status_code == 401
+    assert client.get("/api/status", params={"token": TOKEN}).status_code == 401
+
+
+@pytest.mark.parametrize("verb", ["pause", "estop", "command"])
+def test_a_post_from_another_sites_page_is_refused_even_with_the_token(client, session, verb):
+    body = {"command": "warm up the apple"} if verb == "command" else None
+    for headers in ({"Origin": "http://evil.example"}, {"Origin": "null"}, {"Sec-Fetch-Site": "cross-site"}):
+        res = client.post(f"/api/{verb}", json=body, headers={**GOOD, **headers})
+        assert res.status_code == 403 and "another site" in res.json()["detail"]
+    assert session.moved() == []
+    ok = client.post(f"/api/{verb}", json=body, headers={**GOOD, "Origin": BASE})
+    assert ok.status_code == 200 and len(session.moved()) == 1
+
+
+def test_a_websocket_from_another_sites_page_is_closed(client, session):
+    with client.websocket_connect(WS, headers={**GOOD, "Origin": "http://evil.example"}) as ws:
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_text()
+    assert closed.value.code == 4403
+    with client.websocket_connect(WS, headers={**GOOD, "Origin": BASE}) as ws:
+        ws.send_text(json.dumps({"type": "ping"}))
+        assert json.loads(ws.receive_text()) == {"kind": "pong"}
+
+
+@pytest.mark.parametrize("host", ["evil.example", "evil.example:8765", "127.0.0.1.nip.io", "attacker.localhost.evil"])
+def test_a_request_for_another_host_name_is_refused(session, host):
+    with TestClient(create_app(session, TOKEN), base_url=f"http://{host}") as c:
+        for path in ("/api/status", "/api/pause", "/", "/docs"):
+            res = c.post(path, headers=GOOD) if path == "/api/pause" else c.get(path, headers=GOOD)
+            assert res.status_code == 421, (path, res.status_code)
+    assert session.moved() == []
+
+
+def test_the_allowed_hosts_are_the_local_names_the_listen_address_and_extra_names():
+    from llmhrc.ui.auth import allowed_hosts
+
+    assert {"localhost", "127.0.0.1", "::1"} <= allowed_hosts("127.0.0.1")
+    assert "192.168.1.7" in allowed_hosts("192.168.1.7") and "robot.lan" in allowed_hosts("::", ["robot.lan"])
+    with TestClient(
+        create_app(FakeSession.__new__(FakeSession), TOKEN, hosts=allowed_hosts("::1")), base_url="http://[::1]:8765"
+    ) as c:
+        assert c.get("/").status_code == 200
+
+
+def test_failed_tokens_are_slowed_then_locked_out_per_client(session):
+    from llmhrc.ui import auth
+
+    with TestClient(create_app(session, TOKEN), base_url=BASE) as c:
+        times = []
+        for _ in range(auth.FREE_FAILURES + 3):
+            t0 = time.monotonic()
+            assert c.get("/api/status", headers={"Authorization": "Bearer wrong-token-0123456789"}).status_code == 401
+            times.append(time.monotonic() - t0)
+        free = sorted(times[: auth.FREE_FAILURES])[auth.FREE_FAILURES // 2]  # the median of the unslowed ones
+        assert times[-1] >= 0.35 and times[-1] > 2 * free
+        assert c.get("/api/status", headers=GOOD).status_code == 200  # the right token still works, and resets
+        app_mw = c.app.middleware_stack
+        while not isinstance(app_mw, auth.TokenMiddleware):
+            app_mw = app_mw.app
+        for _ in range(auth.LOCKOUT_FAILURES):
+            app_mw.failures.add("testclient", time.monotonic())
+        res = c.get("/api/status", headers=GOOD)
+        assert res.status_code == 429 and res.headers["retry-after"] == "60"
+
+
+def test_the_docs_have_a_strict_csp_and_do_not_persist_the_token(client):
+    res = client.get("/docs")
+    assert res.status_code == 200
+    csp = res.headers["content-security-policy"]
+    assert "frame-ancestors 'none'" in csp and "script-src 'self'" in csp and "unsafe-eval" not in csp
+    assert "<script>" not in res.text  # no inline script: the CSP allows none
+    init = client.get("/static/docs.js").text
+    assert "persistAuthorization: false" in init and "localStorage" not in init.replace(
+        "never written to localStorage", ""
+    )
+    assert client.get("/docs-assets/swagger-ui-bundle.js").status_code == 200
+
+
+def test_a_refused_save_is_400_for_a_bad_name_and_409_for_a_clash(client, session, monkeypatch):
+    from llmhrc.runtime.session import TeachSaveError
+
+    def bad_name(names=None, replace=False):
+        raise TeachSaveError("invalid skill name '../../etc/passwd': use lower-case letters")
+
+    monkeypatch.setattr(session, "teach_save", bad_name)
+    res = client.post("/api/teach/save", json={"names": {"a": "../../etc/passwd"}}, headers=GOOD)
+    assert res.status_code == 400 and "invalid skill name" in res.json()["detail"]
+
+    def clash(names=None, replace=False):
+        raise SessionError("the DMP library already has a skill 'pull_oven_handle': choose another name")
+
+    monkeypatch.setattr(session, "teach_save", clash)
+    res = client.post("/api/teach/save", json={"names": {"a": "pull_oven_handle"}}, headers=GOOD)
+    assert res.status_code == 409 and "already has" in res.json()["detail"]

@@ -11,8 +11,6 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import socket
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,8 +23,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 if not CHROMIUM.is_file():
     pytest.skip("no /usr/bin/chromium: install Debian's chromium (apt-get install chromium)", allow_module_level=True)
 
-import uvicorn  # noqa: E402
-
+from conftest import uvicorn_thread  # noqa: E402
 from llmhrc.runtime.session import Session, SessionConfig  # noqa: E402
 from llmhrc.ui import create_app  # noqa: E402
 
@@ -49,14 +46,8 @@ RUN_TIMEOUT_MS = 240_000
 DETECTOR = "yolo"  # the default: real detection, as a person would run it
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @contextlib.contextmanager
-def _serve(task: str, root: Path) -> Iterator[tuple[str, Session]]:
+def _serve(task: str, root: Path, planner: Any = None) -> Iterator[tuple[str, Session]]:
     """A real session on ``task`` behind a real uvicorn server in a thread; its URL and the session."""
     config = SessionConfig(
         task=task,
@@ -67,20 +58,11 @@ def _serve(task: str, root: Path) -> Iterator[tuple[str, Session]]:
         realtime=0.0,
         demonstrator="browser",
     )
-    session = Session(config)
-    app = create_app(session, TOKEN)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=_free_port(), log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20.0
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
+    session = Session(config, planner=planner)
     try:
-        yield f"http://127.0.0.1:{server.config.port}", session
+        with uvicorn_thread(create_app(session, TOKEN)) as url:
+            yield url, session
     finally:
-        server.should_exit = True
-        thread.join(15.0)
         session.close()
 
 
@@ -282,4 +264,44 @@ def test_the_planners_question_is_answered_with_a_choice_button(tab, tmp_path):
         expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
         expect(page.locator("#choices")).to_be_hidden()
         expect(page.locator("#plan-tree")).to_contain_text("move_to_position(cup3)")
+    assert not tab.errors, tab.errors
+
+
+def test_the_api_docs_render_under_their_csp(served, tab):
+    url, _session = served
+    page = tab.page
+    page.goto(f"{url}/docs")
+    expect(page.locator(".opblock").first).to_be_visible(timeout=30_000)
+    assert page.locator(".opblock").count() >= 20
+    assert page.evaluate("localStorage.length") == 0  # the token is never persisted
+    assert not tab.errors, tab.errors  # a CSP violation is a console error
+
+
+def test_a_plan_the_feasibility_check_rejects_shows_why_and_runs_only_on_run_anyway(tab, tmp_path):
+    import json as _json
+
+    from llmhrc.planner.backends import RecordedServer, Reply
+    from llmhrc.planner.defaults import make_planner
+
+    page = tab.page
+    state = page.locator("#state")
+    put = _json.dumps({"skills": [{"template": "put", "object": "apple", "destination": "microwave"}]})
+    with RecordedServer([Reply(put)]) as srv:
+        planner = make_planner(srv.backend(), mode="skills", shots=0)
+        with _serve("warm_up_apple", tmp_path / "served", planner) as (url, session):
+            page.goto(f"{url}/?token={TOKEN}")
+            page.fill("#chat-input", "put the apple in the microwave")
+            page.press("#chat-input", "Enter")
+            expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
+            expect(page.locator("#review-text")).to_contain_text("door is closed")
+            expect(page.locator("#btn-approve")).to_be_disabled()
+            expect(page.locator("#btn-run-anyway")).to_be_visible()
+            time.sleep(0.5)
+            assert session.status()["state"] == "review" and not any(
+                e.kind.value == "step_started" for e in session.bus.history()
+            )
+            page.click("#btn-run-anyway")
+            expect(state).not_to_have_attribute("data-state", "review", timeout=30_000)
+            _wait_until(page, "document.getElementById('state').dataset.state !== 'running'", 240)
+            assert any(e.kind.value == "step_started" for e in session.bus.history())
     assert not tab.errors, tab.errors

@@ -10,8 +10,11 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
+
+from llmhrc.cli_options import COUNT_MAX, SEED_MAX
 
 app = typer.Typer(
     help=(
@@ -21,6 +24,7 @@ app = typer.Typer(
     ),
     no_args_is_help=True,
     add_completion=False,
+    pretty_exceptions_enable=False,
 )
 sim_app = typer.Typer(
     help="The simulated HSR kitchen: render scenes, list tasks, run the paper's motion sequences.", no_args_is_help=True
@@ -43,7 +47,7 @@ def _check_task(task: str) -> str:
 
 @sim_app.command("render")
 def sim_render(
-    seed: Annotated[int, typer.Option(help="scene seed; the same seed gives the same scene")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed; the same seed gives the same scene")] = 0,
     out: Annotated[Path, typer.Option(help="PNG to write: head-camera RGB and depth side by side")] = Path("scene.png"),
     overview: Annotated[bool, typer.Option(help="add a third panel: the kitchen seen from behind the robot")] = False,
 ) -> None:
@@ -80,8 +84,8 @@ def sim_tasks() -> None:
 @sim_app.command("run-sequence")
 def sim_run_sequence(
     task: Annotated[str, typer.Option(help="task id (see `llmhrc sim tasks`)")],
-    seeds: Annotated[int, typer.Option(min=1, help="number of randomised scenes")] = 10,
-    start: Annotated[int, typer.Option(help="first seed")] = 0,
+    seeds: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="number of randomised scenes")] = 10,
+    start: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="first seed")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object on stdout")] = False,
     video: Annotated[Path | None, typer.Option(help="write the head camera of the first seed (MP4 or GIF)")] = None,
     weld_fallback: Annotated[bool, typer.Option(help="hold grasped things by a weld instead of friction")] = False,
@@ -165,7 +169,7 @@ def teach(
     demonstrator: Annotated[
         str, typer.Option(help="scripted (a simulated person) or keyboard (you, in this terminal)")
     ] = "scripted",
-    seed: Annotated[int, typer.Option(help="scene seed to teach in")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed to teach in")] = 0,
     library: Annotated[
         Path | None,
         typer.Option("--library", help="DMP library file (default: LLMHRC_DMP_LIBRARY, or LLMHRC_HOME's)"),
@@ -188,8 +192,11 @@ def teach(
             report = run_teach(
                 task, seed, lib, demonstrator=demonstrator, force=force, on_event=lambda m: console.print(m)
             )
-    except (DemonstrationError, DMPLibraryError) as e:
-        console.print(f"[red]not taught[/]: {e}")
+    except DMPLibraryError as e:  # bad input: the library cannot be used
+        console.print(f"[red]error:[/] {escape(str(e))}")
+        raise typer.Exit(2) from None
+    except DemonstrationError as e:
+        console.print(f"[red]not taught[/]: {escape(str(e))}")
         raise typer.Exit(1) from None
     if as_json:
         sys.stdout.write(json.dumps(report.to_dict()) + "\n")
@@ -218,9 +225,11 @@ def _default_dataset() -> Path:
 @perception_app.command("dataset")
 def perception_dataset(
     out: Annotated[Path | None, typer.Option(help="dataset folder (default: LLMHRC_HOME/datasets/kitchen)")] = None,
-    train: Annotated[int, typer.Option(min=1, help="training images")] = 1000,
-    val: Annotated[int, typer.Option(min=1, help="validation images")] = 120,
-    test: Annotated[int, typer.Option(min=1, help="held-out test images (scenes training never sees)")] = 200,
+    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="training images")] = 1000,
+    val: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="validation images")] = 120,
+    test: Annotated[
+        int, typer.Option(min=1, max=COUNT_MAX, help="held-out test images (scenes training never sees)")
+    ] = 200,
 ) -> None:
     """Render randomised kitchens from the head camera and write YOLO-format boxes from segmentation."""
     from llmhrc.robot.sim import dataset
@@ -236,9 +245,9 @@ def perception_dataset(
 @perception_app.command("train")
 def perception_train(
     data: Annotated[Path | None, typer.Option(help="data.yaml of a dataset (default: the default dataset's)")] = None,
-    epochs: Annotated[int, typer.Option(min=1)] = 35,
-    imgsz: Annotated[int, typer.Option(help="training image size")] = 320,
-    batch: Annotated[int, typer.Option()] = 16,
+    epochs: Annotated[int, typer.Option(min=1, max=10_000)] = 35,
+    imgsz: Annotated[int, typer.Option(min=32, max=4096, help="training image size")] = 320,
+    batch: Annotated[int, typer.Option(min=1, max=1024)] = 16,
     weights_out: Annotated[Path | None, typer.Option(help="where to write the ONNX model")] = None,
 ) -> None:
     """Train yolov8n from scratch on CPU and export it to ONNX (install with `pip install -e .[train-vision]`)."""
@@ -267,7 +276,9 @@ def perception_eval(
     weights: Annotated[
         Path | None, typer.Option(help="ONNX model (default: LLMHRC_YOLO_WEIGHTS or the shipped one)")
     ] = None,
-    scenes: Annotated[int, typer.Option(min=1, help="fresh held-out scenes for the 3-D position error")] = 30,
+    scenes: Annotated[
+        int, typer.Option(min=1, max=COUNT_MAX, help="fresh held-out scenes for the 3-D position error")
+    ] = 30,
     out: Annotated[Path, typer.Option(help="JSON file for the results")] = Path("out/perception_eval.json"),
 ) -> None:
     """mAP50 and mAP50-95 on the held-out split, 3-D error against the AR-marker truth, time per frame."""
@@ -301,7 +312,7 @@ def perception_eval(
 
 @app.command()
 def perceive(
-    seed: Annotated[int, typer.Option(help="scene seed")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed")] = 0,
     detector: Annotated[str, typer.Option(help="yolo (default) or segmentation (simulator reference)")] = "yolo",
     weights: Annotated[Path | None, typer.Option(help="ONNX model for yolo")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the scene as JSON on stdout")] = False,
@@ -340,7 +351,7 @@ def perceive(
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="folder for the videos and the run logs")] = Path("out/demo"),
-    seed: Annotated[int, typer.Option(help="scene seed")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed")] = 0,
     detector: Annotated[str, typer.Option(help="yolo (default), segmentation or truth")] = "yolo",
     teach: Annotated[bool, typer.Option(help="also run 'roast the apple', teaching the oven's doors")] = True,
 ) -> None:
@@ -396,7 +407,7 @@ def demo(
                 summary.append({"command": command, "state": state, "reason": st["reason"], "wall_s": round(wall, 1),
                                 "sim_s": st["sim_time"], "video": str(video), "log": st["log"]})  # fmt: skip
     except LlmhrcError as e:
-        console.print(f"[red]error:[/] {e}")
+        console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None
     total = time.perf_counter() - t_all
     (out / "summary.json").write_text(json.dumps({"runs": summary, "wall_s": round(total, 1)}, indent=2) + "\n")
@@ -469,8 +480,31 @@ def _progress() -> Progress:
     )
 
 
+DEBUG_ENV = "LLMHRC_DEBUG"  # set to 1 for the full traceback of an unexpected error
+
+
 def main() -> None:
-    app()
+    """Run the CLI; an error becomes one clear line and exit code 2, never a traceback."""
+    from llmhrc.core.errors import LlmhrcError
+
+    try:
+        app()
+    except (LlmhrcError, ValueError, OSError, RecursionError, MemoryError, OverflowError) as e:
+        if os.environ.get(DEBUG_ENV):
+            raise
+        what = "out of memory" if isinstance(e, MemoryError) else str(e) or type(e).__name__
+        console.print(f"[red]error:[/] {escape(what)}", highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except Exception as e:  # a bug: say so in one line, and how to see more
+        if os.environ.get(DEBUG_ENV):
+            raise
+        console.print(
+            f"[red]internal error[/] ({type(e).__name__}): {escape(str(e))}; please report it with the command "
+            f"line (set {DEBUG_ENV}=1 for the traceback)",
+            highlight=False,
+            soft_wrap=True,
+        )
+        sys.exit(3)
 
 
 if __name__ == "__main__":

@@ -36,16 +36,19 @@ Curves = list["np.ndarray | None"]  # x, y, z, gripper (None: not recorded)
 
 
 def _fail(e: Exception) -> typer.Exit:
-    console.print(f"[red]error:[/] {e}", highlight=False)
+    from rich.markup import escape
+
+    console.print(f"[red]error:[/] {escape(str(e))}", highlight=False)
     return typer.Exit(2)
 
 
-def _open(library: Path | None) -> DMPLibrary:
+def _open(library: Path | None, *, readonly: bool = False) -> DMPLibrary:
+    """The library for a verb; the verbs that only read open it read-only (nothing is created or changed)."""
     from llmhrc.core.errors import LlmhrcError
     from llmhrc.skills.dmp_library import DMPLibrary
 
     try:
-        return DMPLibrary.open(library)
+        return DMPLibrary.open(library, readonly=readonly)
     except LlmhrcError as e:
         raise _fail(e) from None
 
@@ -95,13 +98,21 @@ def list_skills(
     """List the taught skills."""
     from llmhrc.core.errors import LlmhrcError
     from llmhrc.core.goals import format_goal
+    from llmhrc.skills.dmp_library import DMPLibrary, LibraryNotFoundError
 
-    with _open(library) as lib:
-        try:
-            skills = lib.skills()
-        except LlmhrcError as e:
-            raise _fail(e) from None
-        path = lib.path
+    try:
+        lib = DMPLibrary.open(library, readonly=True)
+    except LibraryNotFoundError as e:  # nothing taught yet: an empty list, and no file made
+        skills, path = [], e.path
+    except LlmhrcError as e:
+        raise _fail(e) from None
+    else:
+        with lib:
+            try:
+                skills = lib.skills()
+            except LlmhrcError as e:
+                raise _fail(e) from None
+            path = lib.path
     if as_json:
         sys.stdout.write(json.dumps([_summary(s) for s in skills]) + "\n")
         return
@@ -121,7 +132,7 @@ def show(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object on stdout")] = False,
 ) -> None:
     """Show one skill: what it is for, its demonstration and DMP, and its sub-task's updated sequence."""
-    with _open(library) as lib:
+    with _open(library, readonly=True) as lib:
         skill = _load(lib, name)
     info = _summary(skill)
     info["rollout_error_mm"] = round(_rollout_error_mm(skill), 3)
@@ -172,7 +183,7 @@ def plot(
     """Plot the demonstration against the DMP's rollout: x, y, z and the gripper over time, as a PNG."""
     if renderer not in ("auto", "matplotlib", "pillow"):
         raise _fail(ValueError(f"--renderer must be auto, matplotlib or pillow, not {renderer!r}"))
-    with _open(library) as lib:
+    with _open(library, readonly=True) as lib:
         skill = _load(lib, name)
     dest = out or Path(f"{skill.name}.png")
     try:
@@ -272,11 +283,13 @@ def delete(
     from llmhrc.core.errors import LlmhrcError
 
     with _open(library) as lib:
-        if name not in lib:
-            raise _fail(_unknown(lib, name))
-        if not yes:
-            typer.confirm(f"delete skill {name!r} from {lib.path}?", abort=True)
         try:
+            if name not in lib:
+                raise _fail(_unknown(lib, name))
+            if not yes:
+                if not sys.stdin.isatty():
+                    raise _fail(ValueError(f"deleting {name!r} needs a confirmation: run it again with --yes"))
+                typer.confirm(f"delete skill {name!r} from {lib.path}?", abort=True)
             dropped = lib.delete(name)
         except LlmhrcError as e:
             raise _fail(e) from None
@@ -316,7 +329,7 @@ def export(
     """Export every skill, DMP and demonstration included, as JSON files."""
     from llmhrc.core.errors import LlmhrcError
 
-    with _open(library) as lib:
+    with _open(library, readonly=True) as lib:
         try:
             written = lib.export(folder)
         except LlmhrcError as e:

@@ -7,7 +7,9 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
+from llmhrc.cli_options import COUNT_MAX, WORKERS_MAX, finite
 from llmhrc.cli_planner import (
     ApiKey,
     BaseUrl,
@@ -43,17 +45,25 @@ def eval_command(
         str | None,
         typer.Option(help="comma-separated task ids (`llmhrc sim tasks`); default: the paper's seven"),
     ] = None,
-    trials: Annotated[int, typer.Option(min=1, help="trials per task, on seeds 1…N (the paper: 23)")] = 23,
+    trials: Annotated[
+        int, typer.Option(min=1, max=COUNT_MAX, help="trials per task, on seeds 1…N (the paper: 23)")
+    ] = 23,
     without_hrc_trials: Annotated[
         int,
-        typer.Option(min=0, help="Table II: trials of open_oven / open_cabinet with the basic library (paper: 1)"),
+        typer.Option(
+            min=0, max=COUNT_MAX, help="Table II: trials of open_oven / open_cabinet with the basic library (paper: 1)"
+        ),
     ] = 1,
     detector: Annotated[
         str, typer.Option(help="yolo (default: real detection noise), segmentation (simulator masks) or truth")
     ] = "yolo",
     weights: Annotated[Path | None, typer.Option(help="ONNX model for yolo (default: the shipped one)")] = None,
-    workers: Annotated[int, typer.Option(min=1, help="parallel worker processes (or Ray tasks at once)")] = 2,
-    timeout: Annotated[float, typer.Option(min=1.0, help="wall-clock limit per trial, seconds")] = 300.0,
+    workers: Annotated[
+        int, typer.Option(min=1, max=WORKERS_MAX, help="parallel worker processes (or Ray tasks at once)")
+    ] = 2,
+    timeout: Annotated[
+        float, typer.Option(min=1.0, max=86_400.0, callback=finite, help="wall-clock limit per trial, seconds")
+    ] = 300.0,
     out: Annotated[Path, typer.Option(help="folder for report.md, trials.csv and the plots")] = Path("out/eval"),
     ray: Annotated[
         str | None,
@@ -90,6 +100,18 @@ def eval_command(
         raise typer.BadParameter(f"--mode must be skills or motions, not {mode!r}")
     if weights is not None and not weights.is_file():
         raise typer.BadParameter(f"no ONNX model at {weights}")
+    # what the trials would each find wrong with a given file, found once here before any work starts
+    try:
+        if weights is not None:
+            from llmhrc.perception.detectors import make_detector
+
+            make_detector("yolo", weights)
+        if examples is not None:
+            from llmhrc.planner.examples import read_examples
+
+            read_examples(examples)
+    except (LlmhrcError, ValueError, OSError) as e:
+        raise typer.BadParameter(str(e)) from None
     settings = TrialSettings(
         detector=detector,
         weights=str(weights) if weights else None,
@@ -133,7 +155,7 @@ def eval_command(
                 say=lambda m: bar.console.print(m),
             )
     except (LlmhrcError, ValueError) as e:
-        console.print(f"[red]error:[/] {e}")
+        console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None
     paths = write_report(result.records, out, result.meta)
     total = next((r for r in table_one(result.records) if r.label == "Total"), None)

@@ -8,8 +8,11 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.syntax import Syntax
 from rich.table import Table
+
+from llmhrc.cli_options import COUNT_MAX, SEED_MAX, SHOTS_MAX, THREADS_MAX, TOKENS_MAX
 
 if TYPE_CHECKING:
     from llmhrc.planner.examples import Similarity
@@ -29,7 +32,7 @@ Lora = Annotated[
     str | None,
     typer.Option(help="embedded model: a LoRA adapter GGUF, or 'none' (env LLMHRC_LLM_LORA; default: the shipped one)"),
 ]
-Threads = Annotated[int, typer.Option(help="embedded model: CPU threads")]
+Threads = Annotated[int, typer.Option(min=1, max=THREADS_MAX, help="embedded model: CPU threads")]
 Skills = Annotated[
     Path | None,
     typer.Option(help="learned skills the planner may use: a JSON list of declarations, or 'paper' for the "
@@ -48,13 +51,21 @@ Examples = Annotated[
 ]
 Shots = Annotated[
     int | None,
-    typer.Option(help="how many nearest examples to show (0: zero-shot; default 0 with the shipped adapter, else 3)"),
+    typer.Option(
+        min=0,
+        max=SHOTS_MAX,
+        help="how many nearest examples to show (0: zero-shot; default 0 with the shipped adapter, else 3)",
+    ),
 ]
 SimilarityOpt = Annotated[str, typer.Option(help="how examples are ranked: minilm (sentence embedding) or trigram")]
 GENERIC_SCENE_TASK = "put_stack"  # its scenes hold an apple, a plate, cups and every appliance
 MaxTokens = Annotated[
     int | None,
-    typer.Option(help="answer budget in tokens (default: what the plan schema's bounds need); longer = truncated"),
+    typer.Option(
+        min=16,
+        max=TOKENS_MAX,
+        help="answer budget in tokens (default: what the plan schema's bounds need); longer = truncated",
+    ),
 ]
 
 
@@ -110,13 +121,15 @@ def _emit(doc: dict, out: Path | None, as_json: bool) -> bool:
 
 
 def _fail(e: Exception) -> typer.Exit:
-    console.print(f"[red]error:[/] {e}")
+    console.print(f"[red]error:[/] {escape(str(e))}")
     return typer.Exit(2)
 
 
 def plan(
     command: Annotated[str, typer.Argument(help='what the robot should do, e.g. "warm up the apple"')],
-    seed: Annotated[int, typer.Option(help="scene seed (the simulated kitchen the planner sees)")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, max=SEED_MAX, help="scene seed (the simulated kitchen the planner sees)")
+    ] = 0,
     task: Annotated[
         str | None, typer.Option(help="task whose scene and goal to use; default: the task with this command")
     ] = None,
@@ -174,7 +187,7 @@ def plan(
         if as_json:
             out_console.print_json(json.dumps({"command": command, "question": out.question, "choices": out.choices}))
         else:
-            console.print(f"[yellow]?[/] {out.question} ({', '.join(out.choices)}) — answer with --answer NAME")
+            console.print(f"[yellow]?[/] {escape(out.question)} ({', '.join(out.choices)}) — answer with --answer NAME")
         raise typer.Exit(1)
     v = out.verdict
     if as_json:
@@ -205,7 +218,7 @@ def plan(
         if v.feasible:
             console.print("[green]feasible[/]" + ("" if v.goal_checked else " (preconditions only: no goal known)"))
         else:
-            console.print(f"[red]not feasible[/]: {v.reason}")
+            console.print(f"[red]not feasible[/]: {escape(v.reason)}")
     raise typer.Exit(0 if v.feasible else 1)
 
 
@@ -215,7 +228,7 @@ def plan_eval(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the whole result as one JSON object")] = False,
     out: Annotated[Path | None, typer.Option(help="also write the JSON result to this file")] = None,
-    limit: Annotated[int | None, typer.Option(help="only the first N commands")] = None,
+    limit: Annotated[int | None, typer.Option(min=1, help="only the first N commands")] = None,
     base_url: BaseUrl = None,
     model: Model = None,
     api_key: ApiKey = None,
@@ -292,9 +305,11 @@ def shipped_heldout() -> Path:
 @planner_app.command("corpus")
 def planner_corpus(
     out: Annotated[Path | None, typer.Option(help="folder for train.jsonl and heldout.jsonl")] = None,
-    train: Annotated[int, typer.Option(help="training examples")] = 1500,
-    heldout: Annotated[int, typer.Option(help="held-out examples (other phrasings, other scenes)")] = 200,
-    seed: Annotated[int, typer.Option(help="generator seed")] = 0,
+    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="training examples")] = 1500,
+    heldout: Annotated[
+        int, typer.Option(min=1, max=COUNT_MAX, help="held-out examples (other phrasings, other scenes)")
+    ] = 200,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="generator seed")] = 0,
     ship: Annotated[
         bool, typer.Option(help="also write both splits into the package (no plans): the planner's examples")
     ] = False,
@@ -358,15 +373,17 @@ def planner_train(
         Path | None, typer.Option(help="where the llama.cpp adapter goes (default: the package's shipped adapter)")
     ] = None,
     mode: Mode = "skills",
-    shots: Annotated[int, typer.Option(help="nearest examples in each training prompt (0: zero-shot)")] = 0,
+    shots: Annotated[
+        int, typer.Option(min=0, max=SHOTS_MAX, help="nearest examples in each training prompt (0: zero-shot)")
+    ] = 0,
     similarity: Annotated[str, typer.Option(help="how those examples are ranked: minilm or trigram")] = "minilm",
-    steps: Annotated[int, typer.Option(help="optimiser steps")] = 80,
-    batch: Annotated[int, typer.Option(help="examples per step")] = 8,
+    steps: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="optimiser steps")] = 80,
+    batch: Annotated[int, typer.Option(min=1, max=1024, help="examples per step")] = 8,
     lr: Annotated[float, typer.Option(help="learning rate (AdamW, linear decay)")] = 1e-3,
     rank: Annotated[int, typer.Option(help="LoRA rank")] = 16,
     threads: Threads = 2,
     bf16: Annotated[bool, typer.Option(help="bfloat16 autocast (faster on CPUs with AMX/AVX512-BF16)")] = True,
-    seed: Annotated[int, typer.Option(help="shuffling and initialisation seed")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="shuffling and initialisation seed")] = 0,
 ) -> None:
     """Fine-tune the embedded SmolLM2 on the corpus (LoRA) and convert the adapter for llama-server.
 

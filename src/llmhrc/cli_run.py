@@ -9,9 +9,11 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.prompt import Prompt
 from rich.table import Table
 
+from llmhrc.cli_options import SEED_MAX, finite
 from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads, provider_backend
 
 if TYPE_CHECKING:
@@ -47,24 +49,36 @@ def print_event(ev: Event) -> None:
     if ev.data.get("removal"):
         prefix += "[magenta](clearing)[/] "
     label = kind.replace("_", " ")
-    text = ev.text()
+    text = escape(ev.text())  # it may quote the command, which is not markup
     console.print(f"{prefix}[{style}]{label}[/]: {text}" if style else f"{prefix}{label}: {text}", highlight=False)
 
 
 def print_plan(session: Session) -> None:
     st = session.status()
     plan = st["plan"]
-    t = Table("#", "sub-task", "motion calls", title=f"plan for {session.command!r}")
+    t = Table("#", "sub-task", "motion calls", title=escape(f"plan for {session.command!r}"))
     for i, sub in enumerate(plan["subtasks"]):
         mark = " [yellow](cannot: teach it)[/]" if sub["infeasible"] else ""
-        t.add_row(str(i), sub["description"] + mark, "\n".join(c["text"] for c in sub["calls"]))
+        t.add_row(str(i), escape(sub["description"]) + mark, escape("\n".join(c["text"] for c in sub["calls"])))
     console.print(t)
-    verdict = "[green]feasible[/]" if st["feasible"] else f"[yellow]not feasible[/]: {st['reason']}"
+    verdict = "[green]feasible[/]" if st["feasible"] else f"[yellow]not feasible[/]: {escape(st['reason'])}"
     console.print(f"feasibility: {verdict}", highlight=False)
 
 
-def drive_session(session: Session, command: str, *, answer: str | None, yes: bool, demonstrator: str) -> str:
-    """Submit ``command`` and see it through, asking the person where needed; the final state."""
+def drive_session(
+    session: Session,
+    command: str,
+    *,
+    answer: str | None,
+    yes: bool,
+    demonstrator: str,
+    run_infeasible: bool = False,
+) -> str:
+    """Submit ``command`` and see it through, asking the person where needed; the final state.
+
+    A plan the feasibility check rejects (at a step no teaching fixes) is never run, ``yes`` or not,
+    unless ``run_infeasible``; the state is then ``review``.
+    """
     from llmhrc.runtime.session import SessionError
 
     session.submit(command)
@@ -81,14 +95,31 @@ def drive_session(session: Session, command: str, *, answer: str | None, yes: bo
             choice = answer
             if choice is None:
                 if not sys.stdin.isatty():
-                    console.print(f"[yellow]?[/] {q['question']} — give --answer one of {', '.join(q['choices'])}")
+                    console.print(escape(f"? {q['question']} — give --answer one of {', '.join(q['choices'])}"))
                     return "question"
-                choice = Prompt.ask(q["question"], choices=q["choices"], console=console)
+                choice = Prompt.ask(escape(q["question"]), choices=q["choices"], console=console)
             answer = None
             session.answer(choice)
             continue
         if state == "review":
             print_plan(session)
+            blocked = st.get("blocked")
+            if blocked and not run_infeasible:
+                if yes or not sys.stdin.isatty():
+                    console.print(
+                        f"[yellow]not running this plan[/]: {escape(blocked)}. Rephrase the command, or pass "
+                        "--run-infeasible to run it all the same",
+                        highlight=False,
+                    )
+                    return "review"
+                if Prompt.ask("the plan is not feasible: run it anyway?", choices=["y", "n"], default="n",
+                              console=console) != "y":  # fmt: skip
+                    return "review"
+                session.approve_anyway()
+                continue
+            if blocked:
+                session.approve_anyway()
+                continue
             if not yes:
                 if not sys.stdin.isatty():
                     console.print("[yellow]review the plan, then run again with --yes to execute it[/]")
@@ -99,7 +130,7 @@ def drive_session(session: Session, command: str, *, answer: str | None, yes: bo
             continue
         if state == "needs_help":
             help_ = st["help"] or {}
-            console.print(f"[yellow]help needed[/]: {help_.get('reason', st['reason'])}", highlight=False)
+            console.print(f"[yellow]help needed[/]: {escape(help_.get('reason', st['reason']))}", highlight=False)
             options = [o for o in help_.get("options", []) if o != "run anyway"] or ["abort"]
             choice = "teach" if yes and "teach" in options else None
             if choice is None:
@@ -129,7 +160,7 @@ def drive_session(session: Session, command: str, *, answer: str | None, yes: bo
                 else:
                     return "needs_help"
             except SessionError as e:
-                console.print(f"[red]{e}[/]")
+                console.print(f"[red]{escape(str(e))}[/]")
                 return "needs_help"
             continue
         return state
@@ -141,19 +172,28 @@ def run(
         str | None,
         typer.Option(help="simulated task whose scene (and goal) to use; default: the task with this command"),
     ] = None,
-    seed: Annotated[int, typer.Option(help="scene seed")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed")] = 0,
     detector: Annotated[str, typer.Option(help="yolo (default), segmentation (simulator masks) or truth")] = "yolo",
     library: Annotated[
         Path | None, typer.Option(help="DMP library (default: LLMHRC_DMP_LIBRARY or the user's)")
     ] = None,
     answer: Annotated[str | None, typer.Option(help="answer to the planner's question, e.g. cup2")] = None,
-    yes: Annotated[bool, typer.Option("--yes", "-y", help="run the plan and teach (scripted) without asking")] = False,
+    yes: Annotated[
+        bool, typer.Option("--yes", "-y", help="run a feasible plan and teach (scripted) without asking")
+    ] = False,
+    run_infeasible: Annotated[
+        bool,
+        typer.Option(help="also run a plan the feasibility check rejects (it says why); never implied by --yes"),
+    ] = False,
     demonstrator: Annotated[str, typer.Option(help="who teaches a sub-task: scripted or keyboard")] = "scripted",
     video: Annotated[Path | None, typer.Option(help="write the head camera to this MP4 or GIF")] = None,
     runs_dir: Annotated[
         Path | None, typer.Option(help="folder for the run log (default: the data folder's runs/)")
     ] = None,
-    realtime: Annotated[float, typer.Option(help="pace the simulation to the wall clock (1.0); 0: fast")] = 0.0,
+    realtime: Annotated[
+        float,
+        typer.Option(min=0.0, max=100.0, callback=finite, help="pace the simulation to the wall clock (1.0); 0: fast"),
+    ] = 0.0,
     as_json: Annotated[bool, typer.Option("--json", help="print the outcome as one JSON object")] = False,
     base_url: BaseUrl = None,
     model: Model = None,
@@ -165,8 +205,9 @@ def run(
     """Run COMMAND on the simulated robot: perceive, plan, review, execute, teach where needed.
 
     Prints every step as it happens and writes a run log (JSON lines). Ctrl-C stops the robot
-    (it holds where it is). Exit code 0: the task succeeded; 1: it did not (or needs a person);
-    2: it could not start.
+    (it holds where it is). A plan the feasibility check rejects is shown with the reason and not
+    run, even with --yes (--run-infeasible runs it). Exit code 0: the task succeeded; 1: it did not
+    (or needs a person, or the plan was not run); 2: it could not start.
     """
     from llmhrc import media
     from llmhrc.core import LlmhrcError
@@ -190,17 +231,19 @@ def run(
     try:
         backend = provider_backend(base_url, model, api_key, gguf, threads, lora)
     except (LlmhrcError, ValueError) as e:
-        console.print(f"[red]error:[/] {e}")
+        console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None
     try:
         with backend, Session(cfg, planner=make_planner(backend)) as session:
             session.bus.subscribe(print_event)
-            state = drive_session(session, command, answer=answer, yes=yes, demonstrator=demonstrator)
+            state = drive_session(
+                session, command, answer=answer, yes=yes, demonstrator=demonstrator, run_infeasible=run_infeasible
+            )
             st = session.status()
             if video is not None and session.frames:
                 console.print(f"video: {media.save_video(video, session.frames)}")
     except (LlmhrcError, ValueError) as e:
-        console.print(f"[red]error:[/] {e}")
+        console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None
     console.print(f"run log: {st['log']}", highlight=False)
     if as_json:

@@ -8,7 +8,9 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
+from llmhrc.cli_options import SEED_MAX, finite
 from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads, provider_backend
 
 console = Console(stderr=True)
@@ -21,17 +23,29 @@ def serve(
     ),
     port: Annotated[int, typer.Option(min=1, max=65535, help="TCP port")] = 8765,
     task: Annotated[str, typer.Option(help="the simulated scene's task (see `llmhrc sim tasks`)")] = "warm_up_apple",
-    seed: Annotated[int, typer.Option(help="scene seed")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed")] = 0,
     detector: Annotated[str, typer.Option(help="yolo, segmentation (simulator reference) or truth")] = "yolo",
     library: Annotated[
         Path | None,
         typer.Option("--library", help="DMP library file (default: LLMHRC_DMP_LIBRARY, or LLMHRC_HOME's)"),
     ] = None,
     realtime: Annotated[
-        float, typer.Option(min=0.0, help="simulated seconds per wall second (1: real time; 0: as fast as it can)")
+        float,
+        typer.Option(
+            min=0.0, max=100.0, callback=finite, help="simulated seconds per wall second (1: real time; 0: fast)"
+        ),
     ] = 1.0,
     token: Annotated[
-        str | None, typer.Option(help="the access token (default: LLMHRC_TOKEN, else a new random one)")
+        str | None,
+        typer.Option(help="the access token (≥ 16 characters); visible to other users in `ps`: prefer --token-file"),
+    ] = None,
+    token_file: Annotated[
+        Path | None,
+        typer.Option(help="a file holding the access token (default: LLMHRC_TOKEN, else a new random one)"),
+    ] = None,
+    allow_host: Annotated[
+        list[str] | None,
+        typer.Option(help="another Host name to answer to (e.g. robot-pc.lan); repeat for more"),
     ] = None,
     base_url: BaseUrl = None,
     model: Model = None,
@@ -43,18 +57,27 @@ def serve(
     """Serve the web supervisor: chat, plan tree, head camera, pause / stop / e-stop, teaching, the skill library.
 
     Open the address it prints (it carries the token). Every API call needs the token; the API is
-    documented at /docs.
+    documented at /docs. The server answers only to the localhost names, the --host address, this
+    machine's name and --allow-host names, and refuses state changes sent from other sites' pages.
     """
     from llmhrc.core.errors import LlmhrcError
-    from llmhrc.ui.auth import resolve_token
+    from llmhrc.ui.auth import allowed_hosts, resolve_token
 
     if detector not in DETECTORS:
         raise typer.BadParameter(f"unknown detector {detector!r}; choose one of: {', '.join(DETECTORS)}")
     _check_task(task)
+    if token is not None and token_file is not None:
+        raise typer.BadParameter("give the token once: --token or --token-file, not both")
     try:
-        secret = resolve_token(token)
+        secret = resolve_token(token, token_file)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
+    if token is not None:
+        console.print(
+            "[yellow]warning:[/] a token given with --token can be read by other users of this machine (`ps`); "
+            "use --token-file or the LLMHRC_TOKEN environment variable instead"
+        )
+    _check_address(host, port)
     if not _is_loopback(host):
         console.print(
             f"[yellow]warning:[/] listening on {host}: anyone who can reach it and has the token can move the robot, "
@@ -72,17 +95,17 @@ def serve(
     try:
         backend = provider_backend(base_url, model, api_key, gguf, threads, lora)
     except (LlmhrcError, ValueError) as e:
-        console.print(f"[red]cannot start the planner:[/] {e}", highlight=False)
+        console.print(f"[red]cannot start the planner:[/] {escape(str(e))}", highlight=False)
         raise typer.Exit(1) from None
     try:
         cfg = SessionConfig(task=task, seed=seed, detector=detector, library=library, realtime=realtime)
         session = Session(cfg, planner=make_planner(backend))
     except LlmhrcError as e:
         backend.close()
-        console.print(f"[red]cannot start the session:[/] {e}", highlight=False)
+        console.print(f"[red]cannot start the session:[/] {escape(str(e))}", highlight=False)
         raise typer.Exit(1) from None
     try:
-        app = create_app(session, secret)
+        app = create_app(session, secret, hosts=allowed_hosts(host, allow_host or ()))
         shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
         base = f"http://{_url_host(shown)}:{port}"
         console.print(f"supervisor: [bold]{base}/?token={secret}[/]", highlight=False, soft_wrap=True)
@@ -98,6 +121,25 @@ def _check_task(task: str) -> None:
 
     if task not in TASKS:
         raise typer.BadParameter(f"unknown task {task!r}; choose one of: {', '.join(TASKS)}")
+
+
+def _check_address(host: str, port: int) -> None:
+    """Refuse an address that cannot be listened on, before the session (and the LLM) start."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except (socket.gaierror, UnicodeError) as e:
+        raise typer.BadParameter(f"--host {host!r} is not an address of this machine: {e}") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as e:
+            raise typer.BadParameter(
+                f"cannot listen on {host}:{port} ({e.strerror or e}): is another server using the port? Pass --port N"
+            ) from None
 
 
 def _is_loopback(host: str) -> bool:

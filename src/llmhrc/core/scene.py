@@ -10,6 +10,7 @@ import numpy as np
 from llmhrc.core.errors import UnknownObjectError
 
 SUFFIXES = ("_above", "_inside")
+SEED_MAX = 2**32 - 1  # a scene seed is 0 … 2³²−1 (numpy's seed range); each draws one kitchen
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,12 @@ Method = Literal["lstsq", "lwr"]
 
 METHODS: tuple[str, ...] = ("lstsq", "lwr")
 MIN_SAMPLES = 10
+# Bounds on what one DMP may ask of time and memory, a stored or imported one included: a demonstration of
+# at most MAX_SAMPLES samples over at most MAX_DURATION_S, and a rollout of at most MAX_SAMPLES samples (a
+# 7-D pose rollout of that many peaks at about 60 MB; bench/dmp_bench.py measures it).
+MAX_SAMPLES = 100_000
+MAX_DURATION_S = 600.0
+MAX_BASIS = 200
 ALPHA_S = math.log(100.0)  # phase falls to 0.01 at t = tau
 OVERLAP = 0.8
 
@@ -81,11 +87,20 @@ def check_times(times: ArrayLike) -> Array:
         raise ValueError(
             f"a demonstration needs at least {MIN_SAMPLES} samples; got {len(t)}: record it longer or at a higher rate"
         )
+    if len(t) > MAX_SAMPLES:
+        raise ValueError(
+            f"a demonstration may have at most {MAX_SAMPLES} samples; got {len(t)}: record at a lower rate"
+        )
     bad = np.flatnonzero(~np.isfinite(t))
     if len(bad):
         raise ValueError(f"times contain NaN or infinite values at sample(s) {bad[:5].tolist()}; fix or drop them")
     if t[-1] == t[0]:
         raise ValueError("the demonstration has zero duration (all sample times are equal): give each sample its time")
+    if t[-1] - t[0] > MAX_DURATION_S:
+        raise ValueError(
+            f"the demonstration lasts {t[-1] - t[0]:.6g} s; at most {MAX_DURATION_S:g} s is accepted: "
+            "cut it into segments"
+        )
     steps = np.diff(t)
     if np.any(steps <= 0):
         k = int(np.flatnonzero(steps <= 0)[0]) + 1
@@ -125,8 +140,15 @@ def check_timing(duration: float, dt: float, alpha_y: float) -> int:
     """Number of rollout samples for ``duration`` at ``dt``, or a ValueError for an unusable pair."""
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds; got {duration!r}")
+    if duration > MAX_DURATION_S:
+        raise ValueError(f"duration must be at most {MAX_DURATION_S:g} s; got {duration:.6g} s")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds; got {dt!r}")
+    if duration / dt + 1 > MAX_SAMPLES:
+        raise ValueError(
+            f"a {duration:.6g}-s rollout at dt={dt:.4g} s would take {duration / dt + 1:.4g} samples; at most "
+            f"{MAX_SAMPLES} are allowed: use a dt of at least {duration / (MAX_SAMPLES - 1):.4g} s"
+        )
     # semi-implicit Euler of the critically damped system is only well behaved for dt * D / tau < 1
     if dt * alpha_y > duration:
         raise ValueError(
@@ -146,8 +168,8 @@ def phase(t: ArrayLike, duration: float, alpha_s: float = ALPHA_S) -> Array:
 
 def basis(n_basis: int, alpha_s: float = ALPHA_S, overlap: float = OVERLAP) -> tuple[Array, Array]:
     """Centres and widths of ``n_basis`` Gaussians in phase, centres evenly spaced in time."""
-    if n_basis < 2:
-        raise ValueError(f"n_basis must be at least 2; got {n_basis}")
+    if not 2 <= n_basis <= MAX_BASIS:
+        raise ValueError(f"n_basis must be from 2 to {MAX_BASIS}; got {n_basis}")
     centres = np.exp(-alpha_s * np.linspace(0.0, 1.0, n_basis))
     widths = np.empty(n_basis)
     widths[:-1] = -math.log(overlap) / np.diff(centres) ** 2
@@ -255,12 +277,12 @@ def read_array(data: Mapping[str, Any], key: str, shape: tuple[int, ...], kind: 
     """Entry ``key`` as a finite float array of ``shape``, or a ValueError."""
     try:
         arr = np.asarray(data[key], dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"malformed {kind} dict: {key!r} is not numeric") from None
-    if arr.shape != shape or not np.isfinite(arr).all():
-        raise ValueError(
-            f"malformed {kind} dict: {key!r} must be finite numbers of shape {shape}; got shape {arr.shape}"
-        )
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"malformed {kind} dict: {key!r} must be numbers of shape {shape}") from None
+    if arr.shape != shape:
+        raise ValueError(f"malformed {kind} dict: {key!r} must have shape {shape}; got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"malformed {kind} dict: {key!r} holds NaN or infinite values; all must be finite")
     return arr
 
 
@@ -269,7 +291,10 @@ def read_number(
 ) -> float:
     """Entry ``key`` (or ``default`` where it is absent) as a finite positive float, or a ValueError."""
     value = data.get(key, default)
-    ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+    try:
+        ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+    except OverflowError:  # an int too large for a float
+        ok = False
     if not ok or value < 0 or (value == 0 and not allow_zero):
         what = "a non-negative" if allow_zero else "a positive"
         raise ValueError(f"malformed {kind} dict: {key!r} must be {what} number; got {value!r}")
@@ -295,8 +320,8 @@ def read_flags(data: Mapping[str, Any], key: str, size: int, kind: str) -> NDArr
 def read_n_basis(data: Mapping[str, Any], kind: str) -> int:
     """Entry ``n_basis`` as an int >= 2, or a ValueError."""
     n = data["n_basis"]
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        raise ValueError(f"malformed {kind} dict: 'n_basis' must be an integer >= 2; got {n!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= MAX_BASIS:
+        raise ValueError(f"malformed {kind} dict: 'n_basis' must be an integer from 2 to {MAX_BASIS}; got {n!r}")
     return n
 
 
@@ -403,9 +428,14 @@ class DMPBase:
         }
 
     def read_timing(self, data: Mapping[str, Any], kind: str) -> None:
-        """Set ``duration`` and ``dt`` from a :meth:`config_dict`."""
-        self.duration = read_number(data, "duration", kind)
-        self.dt = read_number(data, "dt", kind)
+        """Set ``duration`` and ``dt`` from a :meth:`config_dict`; the default rollout must fit the bounds."""
+        duration = read_number(data, "duration", kind)
+        dt = read_number(data, "dt", kind)
+        try:
+            check_timing(duration, dt, self.alpha_y)
+        except ValueError as e:
+            raise ValueError(f"malformed {kind} dict: {e}") from None
+        self.duration, self.dt = duration, dt
 
     def fit_scaling(self, y: Array) -> NDArray[np.bool_]:
         """Which of the columns of demonstration ``y`` get the ``(g - y0)`` amplitude scaling."""

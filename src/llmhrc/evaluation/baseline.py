@@ -8,7 +8,6 @@ nouns and synonyms; a destination keeps the neighbour's when the command names n
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ import numpy as np
 
 from llmhrc.core import Scene
 from llmhrc.core.catalog import NOUNS
+from llmhrc.core.jsonsafe import read_jsonl
 from llmhrc.planner.examples import ExampleBank, Similarity
 from llmhrc.skills.templates import TEMPLATES, SkillCall
 
@@ -70,15 +70,16 @@ def score_baseline(baseline: RetrievalBaseline, heldout: str | Path) -> dict:
     from llmhrc.core.goals import parse_goal
     from llmhrc.evaluation.planning import paper_skills
     from llmhrc.planner.feasibility import check
-    from llmhrc.robot.sim.tasks import instance
+    from llmhrc.robot.sim.tasks import TASKS, instance
     from llmhrc.skills.templates import expand
 
     learned = paper_skills()
     rows = []
-    for line in Path(heldout).read_text().splitlines():
-        if not line.strip():
-            continue
-        d = json.loads(line)
+    for n, d in read_jsonl(heldout, what="the held-out split"):
+        missing = [k for k in ("task", "seed", "resolved", "command", "family", "skills", "goal") if k not in d]
+        if missing or d.get("task") not in TASKS:
+            why = f"lacks {', '.join(missing)}" if missing else f"names no known task ({str(d.get('task'))[:40]})"
+            raise ValueError(f"{heldout} line {n} is not a corpus example: it {why}; regenerate it")
         inst = instance(d["task"], d["seed"])
         t0 = time.perf_counter()
         calls = baseline.plan(d["resolved"], inst.scene)

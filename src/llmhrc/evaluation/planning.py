@@ -9,7 +9,6 @@ the goal in the symbolic kitchen. For an ``"ask"`` command both mean "it asked".
 
 from __future__ import annotations
 
-import json
 import statistics
 import time
 from collections.abc import Callable, Iterable
@@ -21,6 +20,8 @@ from typing import Any
 
 from llmhrc.core import LlmhrcError
 from llmhrc.core.goals import Goal, GoalSyntaxError, format_goal, parse_goal
+from llmhrc.core.jsonsafe import read_jsonl
+from llmhrc.core.scene import SEED_MAX
 from llmhrc.planner.ambiguity import Clarification
 from llmhrc.planner.code import to_code
 from llmhrc.planner.planner import Planner
@@ -58,6 +59,8 @@ class CommandCase:
     @staticmethod
     def from_dict(d: dict[str, Any], line: int = 0) -> CommandCase:
         where = f"line {line}: " if line else ""
+        if not isinstance(d, dict):
+            raise ValueError(f"{where}each line must be a JSON object")
         if not isinstance(d.get("command"), str):
             raise ValueError(f'{where}each line needs "command" (text)')
         goal = d.get("goal")
@@ -73,23 +76,15 @@ class CommandCase:
                 parsed = parse_goal(goal)  # type: ignore[arg-type]
         except GoalSyntaxError as e:
             raise ValueError(f"{where}{e}") from None
-        return CommandCase(d["command"], int(d.get("seed", 0)), task, parsed, bool(d.get("learned", False)))
+        seed = d.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+            raise ValueError(f'{where}"seed" must be an integer from 0 to {SEED_MAX}; got {str(seed)[:40]}')
+        return CommandCase(d["command"], seed, task, parsed, bool(d.get("learned", False)))
 
 
 def load_commands(path: str | Path) -> list[CommandCase]:
-    try:
-        lines = Path(path).read_text().splitlines()
-    except OSError as e:
-        raise ValueError(f"cannot read the command set {path}: {e}") from None
-    out = []
-    for i, text in enumerate(lines, start=1):
-        if text.strip():
-            try:
-                d = json.loads(text)
-            except json.JSONDecodeError as e:
-                raise ValueError(f"{path} line {i} is not JSON: {e}") from None
-            out.append(CommandCase.from_dict(d, i))
-    return out
+    """The cases of a JSON-lines command set, or a ValueError naming the file and line."""
+    return [CommandCase.from_dict(d, i) for i, d in read_jsonl(path, what="the command set")]
 
 
 @dataclass

@@ -14,6 +14,7 @@ import warnings
 from collections.abc import Iterable
 
 from llmhrc.core import LlmhrcError, MotionCall, Plan, SubTask
+from llmhrc.core.plan import literal_arg
 
 
 class PlanParseError(LlmhrcError, ValueError):
@@ -45,19 +46,10 @@ def normalise_code(text: str) -> str:
 
 
 def _arg(node: ast.expr, line: int) -> str | float | int:
-    if (
-        isinstance(node, ast.Constant)
-        and isinstance(node.value, (str, int, float))
-        and not isinstance(node.value, bool)
-    ):
-        return node.value
-    if isinstance(node, ast.Name):
-        return node.id
-    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant):
-        v = node.operand.value
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            return -v
-    raise PlanParseError(f"line {line}: arguments must be names or literals, not {ast.unparse(node)!r}")
+    value = literal_arg(node)
+    if value is None:
+        raise PlanParseError(f"line {line}: arguments must be names or literals, not {ast.unparse(node)!r}")
+    return value
 
 
 def _call(node: ast.stmt, functions: set[str]) -> MotionCall | None:

@@ -18,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from llmhrc.core.jsonsafe import read_jsonl
 from llmhrc.core.paths import data_home
 from llmhrc.skills.templates import SkillCall
 
@@ -60,21 +61,7 @@ class ExampleBank:
     @staticmethod
     def from_file(path: str | Path, similarity: Similarity = "minilm") -> ExampleBank:
         """Read a corpus JSON-lines file (``llmhrc planner corpus`` writes them)."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no example file at {path}; make one with `llmhrc planner corpus`")
-        cmds, skills, learned, origins = [], [], [], []
-        for n, line in enumerate(path.read_text().splitlines(), 1):
-            if not line.strip():
-                continue
-            try:
-                d = json.loads(line)
-                cmds.append(d["resolved"])
-                skills.append([parse_skill_call(s) for s in d["skills"]])
-                learned.append(bool(d.get("learned")))
-                origins.append((d["task"], int(d["seed"])))
-            except (ValueError, KeyError, TypeError) as e:
-                raise ValueError(f"{path}:{n} is not a corpus example ({e}); regenerate it") from e
+        cmds, skills, learned, origins = read_examples(path)
         return ExampleBank(cmds, skills, learned, origins, similarity)
 
     def __post_init__(self) -> None:
@@ -155,6 +142,27 @@ def _cached_embeddings(commands: list[str]) -> np.ndarray:
     return m
 
 
+def read_examples(
+    path: str | Path,
+) -> tuple[list[str], list[list[SkillCall]], list[bool], list[tuple[str, int]]]:
+    """Commands, skill calls, taught-skill flags and scene origins of a corpus file, or a ValueError."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no example file at {path}; make one with `llmhrc planner corpus`")
+    cmds, skills, learned, origins = [], [], [], []
+    for n, d in read_jsonl(path, what="the example file"):
+        try:
+            if not isinstance(d["resolved"], str) or not isinstance(d["skills"], list):
+                raise TypeError("'resolved' must be text and 'skills' a list")
+            cmds.append(d["resolved"])
+            skills.append([parse_skill_call(s) for s in d["skills"]])
+            learned.append(bool(d.get("learned")))
+            origins.append((str(d["task"]), int(d["seed"])))
+        except (ValueError, KeyError, TypeError, OverflowError) as e:
+            raise ValueError(f"{path}:{n} is not a corpus example ({e}); regenerate it") from None
+    return cmds, skills, learned, origins
+
+
 def retrieval_examples(
     path: str | Path | None = None,
     shots: int = 3,
@@ -166,6 +174,8 @@ def retrieval_examples(
     ``path`` defaults to the training split shipped with the package; ``shots=0`` gives None (zero-shot).
     """
     if shots <= 0:
+        if path is not None:
+            read_examples(path)  # a broken file given on purpose is an error, even when zero-shot leaves it unused
         return None
     bank = ExampleBank.from_file(path or shipped_examples(), similarity)
     return lambda command: bank.examples(command, shots, mode)

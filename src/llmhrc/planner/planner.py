@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from llmhrc.core import MotionCall, Plan, Scene, SubTask, UnknownObjectError
 from llmhrc.core.catalog import object_classes
 from llmhrc.core.goals import Goal
+from llmhrc.core.text import command_text
 from llmhrc.planner.ambiguity import Clarification, missing_objects, resolve_references
 from llmhrc.planner.backends.base import LLMBackend, Message
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
@@ -146,11 +147,11 @@ class Planner:
 
         Raises:
             UnknownObjectError: the command names an object class the scene does not hold.
+            CommandError: the command is empty, too long or not plain text.
             PlanRejectedError: the answer is invalid after the repair round.
             LLMError: the model could not be asked.
         """
-        if not command.strip():
-            raise PlanRejectedError(["the command is empty: say what the robot should do"])
+        command = command_text(command)
         missing = missing_objects(command, scene, object_classes())
         if missing:
             raise UnknownObjectError(

@@ -29,6 +29,7 @@ import numpy as np
 from llmhrc.core import LlmhrcError, Plan, Scene, SubTask
 from llmhrc.core.goals import Goal
 from llmhrc.core.paths import data_home
+from llmhrc.core.text import command_text
 from llmhrc.planner.ambiguity import Clarification, with_choice
 from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.planner import Planner, PlanResult
@@ -51,7 +52,7 @@ from llmhrc.runtime.teach import (
     save_proposal,
     teach_task_for,
 )
-from llmhrc.skills.dmp_library import DMPLibrary
+from llmhrc.skills.dmp_library import DMPLibrary, DMPLibraryError, DMPLibraryReadOnlyError, check_name
 from llmhrc.teleop.devices import BrowserTeleoperator, Teleoperator
 from llmhrc.teleop.recorder import DemonstrationError
 
@@ -80,6 +81,10 @@ class SessionError(LlmhrcError):
 
 class PlanEditError(SessionError):
     """A plan edit that does not parse or validate; the plan is unchanged."""
+
+
+class TeachSaveError(SessionError, ValueError):
+    """A save request that can never work as sent (a bad name); the demonstration is kept."""
 
 
 @dataclass(frozen=True)
@@ -135,7 +140,11 @@ class Session:
         if cfg.demonstrator not in DEMONSTRATORS:
             raise SessionError(f"unknown demonstrator {cfg.demonstrator!r}: use one of {', '.join(DEMONSTRATORS)}")
         self.bus = EventBus()
-        self.library = DMPLibrary.open(cfg.library)
+        try:
+            self.library = DMPLibrary.open(cfg.library)
+        except DMPLibraryReadOnlyError as e:  # its skills are still used; saving a demonstration says why not
+            self.library = DMPLibrary.open(cfg.library, readonly=True)
+            self.bus.emit(EventKind.MESSAGE, text=f"{e}; taught skills cannot be saved in this session")
         self.perceiver = make_perceiver(cfg.detector, cfg.weights)
         spec = TASKS[cfg.task].scene_spec(cfg.seed) if cfg.task else kitchen.generate(cfg.seed)
         self.robot = SimHSR(spec, SimConfig(render_hz=cfg.render_hz))
@@ -172,6 +181,7 @@ class Session:
         self._status: dict[tuple[int, int], str] = {}
         self._snapshots: dict[int, object] = {}
         self._taught: set[int] = set()
+        self._anyway = False  # the person chose to run a plan the feasibility check rejected
         self._resume_at: tuple[int, int] = (0, 0)
         self._last_scene: Scene | None = None  # the latest perceived scene
         self._plan_scene: Scene | None = None  # the scene the plan was made (and is checked) in
@@ -191,24 +201,23 @@ class Session:
         return self._planner
 
     def _learned(self) -> list:
-        with DMPLibrary.open(self.library.path) as lib:
-            return [s.to_learned() for s in lib.skills()]
+        with DMPLibrary.open(self.library.path, readonly=True) as lib:
+            return lib.learned()
 
     def _skills(self) -> dict:
-        with DMPLibrary.open(self.library.path) as lib:
+        with DMPLibrary.open(self.library.path, readonly=True) as lib:
             return library_skills(lib)
 
     # ------------------------------------------------------------------ requests
 
     def submit(self, command: str) -> None:
         """Perceive and plan ``command`` (then ask, or put the plan up for review, or run it)."""
-        if not command.strip():
-            raise SessionError("the command is empty: say what the robot should do")
+        command = command_text(command)
         with self._lock:
             self._require_idle("a new command")
             if self.control.emergency:
                 raise SessionError("the emergency stop is engaged: reset it (after checking the robot) first")
-            self._new_run(command.strip())
+            self._new_run(command)
             self._start(self._plan_work, self.command)
 
     def answer(self, choice: str) -> None:
@@ -223,18 +232,31 @@ class Session:
             self._start(self._plan_work, command)
 
     def approve(self) -> None:
-        """Run the plan under review."""
+        """Run the plan under review (never one the feasibility check rejects: see :meth:`approve_anyway`)."""
         with self._lock:
             if self.state not in ("review", "needs_help") or self.plan is None:
                 raise SessionError(f"no plan to run (the session is {self.state})")
+            blocked = self._blocked() if self.state == "review" else None
+            if blocked:
+                raise SessionError(
+                    f"the plan is not feasible: {blocked}. Edit the plan or give another command; to run it all the "
+                    "same, choose 'Run anyway' (`llmhrc run --run-infeasible`)"
+                )
             self._start(self._run_work, self._resume_at)
 
     def approve_anyway(self) -> None:
-        """Run the sub-task the feasibility check doubts with the basic library all the same."""
+        """Run what the feasibility check doubts all the same: the plan under review, or the sub-task waiting."""
         with self._lock:
-            if self.state != "needs_help" or self.plan is None:
+            if self.state not in ("review", "needs_help") or self.plan is None:
                 raise SessionError("nothing is waiting for a decision")
-            self._taught.add(self._resume_at[0])
+            if self.state == "review":
+                self._anyway = True
+                self.bus.emit(
+                    EventKind.MESSAGE,
+                    text=f"running a plan the feasibility check rejected, as asked: {self._blocked() or 'no reason'}",
+                )
+            else:
+                self._taught.add(self._resume_at[0])
             self._start(self._run_work, self._resume_at)
 
     def retry(self) -> None:
@@ -384,6 +406,8 @@ class Session:
 
     def teach_stop(self) -> dict[str, Any]:
         """End the demonstration (browser: as its 'done'); returns the proposal once fitted."""
+        if self._teaching is None and self.proposal is None:
+            raise SessionError(f"no demonstration to stop: start teaching first (the session is {self.state})")
         if self._teleop is not None and self.state == "teaching":
             self._teleop.feed({"done": True})
         self._wait_state(("teach_review", "needs_help", "failed", "stopped"), 30.0)
@@ -391,19 +415,60 @@ class Session:
             raise SessionError(f"no demonstration to save: {self.reason or 'teaching did not finish'}")
         return self.proposal.to_dict()
 
-    def teach_save(self, names: dict[str, str] | None = None) -> dict[str, Any]:
-        """Save the taught skills (``names``: {suggested: chosen}), update the plan, resume the run."""
+    def teach_save(self, names: dict[str, str] | None = None, replace: bool = False) -> dict[str, Any]:
+        """Save the taught skills (``names``: {suggested: chosen}), update the plan, resume the run.
+
+        Every name is checked before anything is written, and all segments are saved in one transaction:
+        a bad name is a :class:`TeachSaveError`; two segments of one name, or a chosen name that another
+        skill of the library already has (unless ``replace``), a :class:`SessionError`. Either way the
+        demonstration is kept for another try. A suggested name that is already in the library is the
+        same skill taught again, and replaces it.
+        """
         with self._lock:
             if self.state != "teach_review" or self.proposal is None or self._teaching is None:
                 raise SessionError("nothing to save: teach a sub-task first")
-            proposal = self.proposal.renamed(names) if names else self.proposal
+            proposal = self._checked_proposal(names or {}, replace)
             k = self._teaching
             self._teaching = None
             self._start(self._save_work, k, proposal)
             return proposal.to_dict()
 
+    def _checked_proposal(self, names: dict[str, str], replace: bool) -> TeachProposal:
+        assert self.proposal is not None
+        suggested = self.proposal.names
+        unknown = [n for n in names if n not in suggested]
+        if unknown:
+            raise TeachSaveError(f"no proposed skill is called {unknown[0]!r}; rename one of: {', '.join(suggested)}")
+        for chosen in names.values():
+            try:
+                check_name(chosen)
+            except DMPLibraryError as e:
+                raise TeachSaveError(f"{e}; the demonstration is kept: save it again with another name") from None
+        proposal = self.proposal.renamed(names) if names else self.proposal
+        chosen_names = proposal.names
+        twice = sorted({n for n in chosen_names if chosen_names.count(n) > 1})
+        if twice:
+            raise SessionError(
+                f"two segments of the demonstration would both be saved as {', '.join(twice)}: give each its own name"
+            )
+        try:
+            with DMPLibrary.open(self.library.path) as lib:  # for writing: a read-only library is refused here
+                taken = set(lib.names())
+        except DMPLibraryError as e:
+            raise SessionError(f"{e}; the demonstration is kept") from None
+        clash = [new for old, new in zip(suggested, chosen_names) if new in taken and new != old]
+        if clash and not replace:
+            raise SessionError(
+                f"the DMP library already has a skill {clash[0]!r}: choose another name, or save with replace to "
+                "overwrite it; the demonstration is kept"
+            )
+        return proposal
+
     def teach_discard(self) -> None:
         """Throw the demonstration away; the library is unchanged and the sub-task still needs help."""
+        with self._lock:
+            if self._teaching is None and self.proposal is None:
+                raise SessionError(f"nothing to discard: no demonstration is being recorded or reviewed ({self.state})")
         recording = self.state in ("teaching", "paused") and self._teaching is not None
         if recording:
             self._lost = "discarded by the user"
@@ -440,6 +505,7 @@ class Session:
                 "command": self.command,
                 "plan": self._plan_json() if self.plan is not None else None,
                 "feasible": None if self.verdict is None else self.verdict.feasible,
+                "blocked": self._blocked() if self.state == "review" else None,
                 "reason": self.reason or (self.verdict.reason if self.verdict else ""),
                 "question": None
                 if self.question is None
@@ -524,6 +590,7 @@ class Session:
         self.result = self.plan = self.verdict = self.question = self.help = self.outcome = None
         self.success, self.reason, self.proposal = None, "", None
         self._status, self._snapshots, self._taught, self._resume_at = {}, {}, set(), (0, 0)
+        self._anyway = False
         if isinstance(self.perceiver, ScanPerceiver):
             self.perceiver.reset()
         self.control.reset()
@@ -587,6 +654,10 @@ class Session:
         )
         self.state = "review"
         if self.config.auto_run:
+            blocked = self._blocked()
+            if blocked:
+                self.bus.emit(EventKind.MESSAGE, text=f"not running this plan: the feasibility check says {blocked}")
+                return
             self._run_work((0, 0))
 
     def _run_work(self, start: tuple[int, int]) -> None:
@@ -601,11 +672,13 @@ class Session:
             if j0 == 0:
                 self._snapshots[k] = self.robot.snapshot()
             verdict = self._verdict()
-            if verdict.failed_at is not None and verdict.failed_at[0] == k and j0 == 0 and k not in self._taught:
-                teachable = teach_task_for(plan.subtasks[k].description) is not None
-                if teachable:
+            at_k = verdict.failed_at is not None and verdict.failed_at[0] == k
+            if at_k and j0 == 0 and k not in self._taught and not self._anyway:
+                if teach_task_for(plan.subtasks[k].description) is not None:
                     self._ask_help(k, None, f"the basic library cannot do this: {verdict.reason}")
-                    return
+                else:  # nothing a person can teach here: the robot does not try what cannot work
+                    self._ask_help(k, None, f"this step cannot work as planned: {verdict.reason}")
+                return
             out = ex.run(Plan(plan.subtasks[: k + 1], plan.goal), start=(k, j0))
             self.outcome = out
             self._last_scene = ex.scene
@@ -630,14 +703,27 @@ class Session:
         self.robot.settle(0.5)
         self._finish_done()
 
+    def _blocked(self) -> str | None:
+        """Why the plan must not run as it is: the feasibility check fails it at a step that no teaching fixes."""
+        v = self.verdict
+        if self.plan is None or v is None or v.feasible or v.failed_at is None or self._anyway:
+            return None
+        k = v.failed_at[0]
+        if k in self._taught or teach_task_for(self.plan.subtasks[k].description) is not None:
+            return None
+        return v.reason or "the plan does not reach its goal"
+
     def _verdict(self) -> Verdict:
         assert self.plan is not None
         return check(self.plan, self._scene(), open_doors=self._open_doors(), learned=self._learned())
 
     def _ask_help(self, k: int, call: int | None, reason: str) -> None:
+        assert self.plan is not None
         self.robot.hold()
         self._resume_at = (k, 0)
-        self.help = {"subtask": k, "call": call, "reason": reason, "options": ["teach", "run anyway", "abort"]}
+        teachable = teach_task_for(self.plan.subtasks[k].description) is not None
+        options = ["teach", "run anyway", "abort"] if teachable else ["run anyway", "abort"]
+        self.help = {"subtask": k, "call": call, "reason": reason, "options": options}
         self.reason = reason
         self.state = "needs_help"
         self.bus.emit(EventKind.HELP_NEEDED, subtask=k, call=call, reason=reason, options=self.help["options"])
@@ -696,8 +782,15 @@ class Session:
 
     def _save_work(self, k: int, proposal: TeachProposal) -> None:
         assert self.plan is not None
-        with DMPLibrary.open(self.library.path) as lib:
-            save_proposal(lib, proposal)
+        try:
+            with DMPLibrary.open(self.library.path) as lib:
+                save_proposal(lib, proposal)
+        except DMPLibraryError as e:  # e.g. another process took the name meanwhile: keep the demonstration
+            self._teaching = k
+            self.state = "teach_review"
+            self.reason = f"not saved: {e}"
+            self.bus.emit(EventKind.MESSAGE, text=f"not saved: {e}; the demonstration is kept, save it again")
+            return
         st = self.plan.subtasks[k]
         self.plan = replace(
             self.plan,

@@ -458,9 +458,8 @@ def fit_demonstration(
 
 
 def save_proposal(library: DMPLibrary, proposal: TeachProposal) -> None:
-    """Save the proposal's skills (replacing skills of the same names)."""
-    for skill in proposal.skills:
-        library.save(skill, replace=True)
+    """Save the proposal's skills in one transaction, replacing skills of the same names (a skill taught again)."""
+    library.save_all(proposal.skills, replace=True)
 
 
 def demonstration_trajectory(demo: Demonstration) -> PoseTrajectory:

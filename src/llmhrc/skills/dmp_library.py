@@ -12,14 +12,28 @@ configuration file, else ``LLMHRC_HOME/dmp_library.sqlite``. It runs in WAL mode
 one transaction, so a process killed mid-save leaves the skills saved before intact and no partial
 skill. ``PRAGMA user_version`` is the schema version; :data:`MIGRATIONS` bring older files forward.
 A file that is not a library, or one from a newer llmhrc, is never modified.
+
+Any number of processes may use one file at once (``llmhrc serve`` saving while ``llmhrc dmp list``
+reads). That holds only while nothing in a process with a connection opens and closes the file
+outside SQLite: closing any descriptor of a file drops every POSIX lock the process holds on it, and
+another process may then checkpoint and delete the write-ahead log under a live connection (SQLite's
+"How To Corrupt An SQLite Database File", 2.2). So this module never ``open()``s the library file; it
+only ``stat()``s it, and copies go through SQLite's backup API (:meth:`DMPLibrary.copy_to`).
+``DMPLibrary.open(path, readonly=True)`` reads without creating or changing anything.
+
+Every stored field is bounded (:data:`MAX_NAME_LENGTH` and the other limits below, and the DMP's own
+in :mod:`llmhrc.dmp.discrete`), on save, on import and again when a row is read back, so a crafted file
+can neither allocate without bound nor name a path outside a folder.
 """
 
 from __future__ import annotations
 
 import io
 import json
+import os
 import re
 import sqlite3
+import urllib.parse
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
@@ -33,17 +47,26 @@ from llmhrc.core.config import setting
 from llmhrc.core.errors import LlmhrcError
 from llmhrc.core.geometry import Pose
 from llmhrc.core.goals import Goal, parse_goal
+from llmhrc.core.jsonsafe import JSONInputError
+from llmhrc.core.jsonsafe import loads as json_loads
 from llmhrc.core.paths import data_home
+from llmhrc.core.plan import CallSyntaxError, parse_call
+from llmhrc.core.text import bad_character
 from llmhrc.dmp import CartesianDMP, PoseTrajectory
+from llmhrc.dmp.discrete import MAX_SAMPLES
 from llmhrc.skills.learned import LearnedSkill
 
 ENV_VAR = "LLMHRC_DMP_LIBRARY"
 DEFAULT_FILE = "dmp_library.sqlite"
 EXPORT_FORMAT = "llmhrc-dmp-skill"
 EXPORT_VERSION = 1
-NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
-CALL_PATTERN = re.compile(r"^[a-z_][a-z0-9_]*\(.*\)$")
-SQLITE_MAGIC = b"SQLite format 3\x00"
+NAME_PATTERN = re.compile(r"[a-z][a-z0-9_]*")  # used with fullmatch: "$" would let a trailing newline in
+MAX_NAME_LENGTH = 64  # a skill's or a target's name; it becomes a file name on export
+MAX_DESCRIPTION_LENGTH = 500
+MAX_SUBTASK_LENGTH = 200
+MAX_SEQUENCE_CALLS = 64
+MAX_EXPORT_BYTES = 48 * 2**20  # one exported skill file (a demonstration of MAX_SAMPLES rows is ~20 MB)
+MIN_DATABASE_BYTES = 512  # SQLite's smallest page: a shorter file that is not empty is not a database
 
 # MIGRATIONS[i] takes a file from schema version i to i + 1, as single statements run in one
 # transaction (not executescript, which commits on its own). Append version 2 here; never edit one.
@@ -87,10 +110,34 @@ TABLES: dict[str, tuple[str, ...]] = {
     "sequences": ("subtask_key", "subtask", "calls", "updated"),
 }
 _SKILL_COLUMNS = ", ".join(TABLES["skills"])
+BUSY_TIMEOUT_S = 10.0  # how long a write waits for another process's transaction
 
 
 class DMPLibraryError(LlmhrcError):
     """The DMP library file or one of its skills cannot be used."""
+
+
+class LibraryNotFoundError(DMPLibraryError):
+    """No library file at the path (reading never creates one)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        super().__init__(
+            f"there is no DMP library at {path} yet: teach a skill (`llmhrc teach open_oven`) or import an export "
+            "(`llmhrc dmp import DIR`) to start one"
+        )
+
+
+class DMPLibraryReadOnlyError(DMPLibraryError):
+    """The file may be read but not written."""
+
+    def __init__(self, path: Path, why: str) -> None:
+        self.path = path
+        super().__init__(
+            f"the DMP library {path} is read-only ({why}): its skills can be listed, shown, plotted, exported and "
+            f"used, but saving, deleting, renaming and importing need write access to it and its folder; make them "
+            f"writable, or give --library a copy"
+        )
 
 
 class UnknownSkillError(DMPLibraryError, KeyError):
@@ -116,14 +163,37 @@ def subtask_key(subtask: str) -> str:
     return " ".join(subtask.lower().split())
 
 
-def check_name(name: str) -> str:
-    """``name`` if it is a valid skill name (``[a-z][a-z0-9_]*``), else a DMPLibraryError."""
-    if not isinstance(name, str) or not NAME_PATTERN.match(name):
+def _shown(value: object, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 5] + "…" + text[-4:]
+
+
+def check_name(name: str, what: str = "skill name") -> str:
+    """``name`` if it is a valid skill (or target) name: ``[a-z][a-z0-9_]*``, at most 64 characters."""
+    if not isinstance(name, str):
+        raise DMPLibraryError(f"the {what} must be a string; got {_shown(name)}")
+    if len(name) > MAX_NAME_LENGTH:
         raise DMPLibraryError(
-            f"invalid skill name {name!r}: use lower-case letters, digits and underscores, starting with a letter "
+            f"the {what} {_shown(name)} is {len(name)} characters long; at most {MAX_NAME_LENGTH} are allowed"
+        )
+    if not NAME_PATTERN.fullmatch(name):
+        raise DMPLibraryError(
+            f"invalid {what} {_shown(name)}: use lower-case letters, digits and underscores, starting with a letter "
             "(action + target, e.g. open_oven_handle)"
         )
     return name
+
+
+def check_text(value: object, what: str, limit: int) -> str:
+    """``value`` if it is a string of at most ``limit`` characters without control characters."""
+    if not isinstance(value, str):
+        raise DMPLibraryError(f"{what} must be a string; got {_shown(value)}")
+    if len(value) > limit:
+        raise DMPLibraryError(f"{what} is {len(value)} characters long; at most {limit} are allowed")
+    bad = bad_character(value)
+    if bad is not None:
+        raise DMPLibraryError(f"{what} contains the control character U+{ord(bad):04X}; use plain text")
+    return value
 
 
 @dataclass(frozen=True)
@@ -198,13 +268,13 @@ def _check_skill(skill: StoredSkill) -> StoredSkill:
     """``skill`` with its demo and frame as clean float arrays and ``created`` normalised, or a DMPLibraryError."""
     check_name(skill.name)
     what = f"skill {skill.name!r}"
-    for attr in ("description", "target", "subtask"):
-        if not isinstance(getattr(skill, attr), str):
-            raise DMPLibraryError(f"{what}: {attr} must be a string; got {getattr(skill, attr)!r}")
+    check_text(skill.description, f"{what}: the description", MAX_DESCRIPTION_LENGTH)
+    check_text(skill.subtask, f"{what}: the sub-task", MAX_SUBTASK_LENGTH)
     if not skill.target:
         raise DMPLibraryError(f"{what}: give the target object the demonstration is relative to (e.g. oven_handle)")
+    check_name(skill.target, f"target of {what}")
     try:
-        skill.dmp.to_dict()
+        _dmp_from_json(skill.dmp.to_dict())  # the stored form within the DMP's bounds, as a reader will see it
     except (AttributeError, ValueError) as e:
         raise DMPLibraryError(f"{what}: dmp must be a fitted CartesianDMP ({e})") from None
     demo = _check_demo(skill.demo, what)
@@ -233,8 +303,10 @@ def _check_demo(demo: Any, what: str) -> PoseTrajectory:
         pos = np.asarray(demo.positions, dtype=float)
         quat = np.asarray(demo.quaternions, dtype=float)
         grip = None if demo.gripper is None else np.asarray(demo.gripper, dtype=float)
-    except (AttributeError, TypeError, ValueError) as e:
+    except (AttributeError, TypeError, ValueError, OverflowError) as e:
         raise DMPLibraryError(f"{what}: demo must be a PoseTrajectory of numbers ({e})") from None
+    if n > MAX_SAMPLES:
+        raise DMPLibraryError(f"{what}: the demo has {n} samples; at most {MAX_SAMPLES} are allowed")
     if t.ndim != 1 or n < 2 or pos.shape != (n, 3) or quat.shape != (n, 4) or (grip is not None and grip.shape != (n,)):
         raise DMPLibraryError(
             f"{what}: demo must have times (n,), positions (n, 3), quaternions (n, 4) and gripper (n,) or none, "
@@ -254,7 +326,7 @@ def _check_frame(frame: Any, what: str) -> Pose:
         else:  # 7 numbers x y z qw qx qy qz
             arr = np.asarray(frame, dtype=float).reshape(-1)
             p, q = arr[:3], arr[3:]
-    except (AttributeError, TypeError, ValueError):
+    except (AttributeError, TypeError, ValueError, OverflowError):
         raise DMPLibraryError(f"{what}: frame must be a Pose (position, quaternion w x y z); got {frame!r}") from None
     if p.shape != (3,) or q.shape != (4,) or not (np.isfinite(p).all() and np.isfinite(q).all()):
         raise DMPLibraryError(f"{what}: frame needs a position of 3 and a quaternion of 4 finite numbers")
@@ -273,16 +345,22 @@ def _check_effects(effects: Any, what: str) -> Goal:
 def _check_sequence(sequence: Any, what: str) -> tuple[str, ...]:
     if isinstance(sequence, str) or not isinstance(sequence, Iterable):
         raise DMPLibraryError(f"{what}: sequence must be a list of call strings like dmp_publish(open_oven_handle)")
-    out = tuple(str(c).strip() for c in sequence)
-    bad = [c for c in out if not CALL_PATTERN.match(c)]
-    if bad:
-        raise DMPLibraryError(f"{what}: {bad[0]!r} in the sequence is not a call like move_to_position(oven_handle)")
-    return out
+    out = tuple(sequence)
+    if len(out) > MAX_SEQUENCE_CALLS:
+        raise DMPLibraryError(f"{what}: the sequence has {len(out)} calls; at most {MAX_SEQUENCE_CALLS} are allowed")
+    for call in out:
+        try:
+            parse_call(call)
+        except CallSyntaxError as e:
+            raise DMPLibraryError(f"{what}: in the sequence, {e}") from None
+    return tuple(c.strip() for c in out)
 
 
 def _check_created(created: Any, what: str) -> str:
     try:
-        when = datetime.fromisoformat(str(created))
+        if not isinstance(created, str) or len(created) > 40:
+            raise ValueError
+        when = datetime.fromisoformat(created)
     except ValueError:
         raise DMPLibraryError(f"{what}: created must be an ISO 8601 time; got {created!r}") from None
     if when.tzinfo is None:
@@ -300,15 +378,26 @@ def _demo_to_npy(demo: PoseTrajectory) -> bytes:
 
 
 def _demo_from_npy(data: bytes) -> PoseTrajectory:
-    arr = np.load(io.BytesIO(data), allow_pickle=False)
-    if arr.ndim != 2 or arr.shape[1] not in (8, 9) or arr.shape[0] < 2:
-        raise ValueError(f"expected an (n, 8|9) array, got shape {arr.shape}")
-    arr = arr.astype(float)
+    buf = io.BytesIO(data)
+    fmt = np.lib.format
+    version = fmt.read_magic(buf)
+    header = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}.get(version)
+    if header is None:
+        raise ValueError(f"unknown .npy version {version}")
+    shape, fortran, dtype = header(buf)  # the header only: nothing is allocated before the checks
+    if len(shape) != 2 or shape[1] not in (8, 9) or not 2 <= shape[0] <= MAX_SAMPLES or dtype != np.dtype("<f8"):
+        raise ValueError(f"expected an (n, 8|9) float64 array with 2 <= n <= {MAX_SAMPLES}, got {shape} {dtype}")
+    if len(data) - buf.tell() != shape[0] * shape[1] * 8:
+        raise ValueError("the array's data is not as long as its header says")
+    buf.seek(0)
+    arr = np.load(buf, allow_pickle=False)
+    if fortran:
+        arr = np.ascontiguousarray(arr)
     return PoseTrajectory(arr[:, 0], arr[:, 1:4], arr[:, 4:8], arr[:, 8] if arr.shape[1] == 9 else None)
 
 
 def _dmp_from_json(text: str | Mapping[str, Any]) -> CartesianDMP:
-    data = json.loads(text) if isinstance(text, str) else text
+    data = json_loads(text, what="the DMP") if isinstance(text, str) else text
     if not isinstance(data, Mapping) or data.get("type", "cartesian_dmp") != "cartesian_dmp":
         raise ValueError("not a cartesian_dmp dict")
     return CartesianDMP.from_dict(data)
@@ -319,10 +408,15 @@ def skill_from_json_dict(data: Any, source: str = "the data") -> StoredSkill:
     if not isinstance(data, Mapping) or data.get("format") != EXPORT_FORMAT:
         raise DMPLibraryError(f'{source} is not an exported llmhrc skill (it needs "format": {EXPORT_FORMAT!r})')
     version = data.get("version")
-    if not isinstance(version, int) or version > EXPORT_VERSION:
+    if isinstance(version, bool) or not isinstance(version, int) or version > EXPORT_VERSION:
         raise DMPLibraryError(
-            f"{source} is skill export version {version!r}; this llmhrc reads up to {EXPORT_VERSION}: upgrade llmhrc"
+            f"{source} is skill export version {_shown(version)}; this llmhrc reads up to {EXPORT_VERSION}: "
+            "upgrade llmhrc"
         )
+    try:
+        check_name(data.get("name"))
+    except DMPLibraryError as e:
+        raise DMPLibraryError(f"{source}: {e}") from None
     try:
         demo, frame = data["demo"], data["frame"]
         grip = demo.get("gripper")
@@ -348,7 +442,7 @@ def skill_from_json_dict(data: Any, source: str = "the data") -> StoredSkill:
         raise DMPLibraryError(
             f"{source}: missing {e.args[0]!r}; re-export the skill with `llmhrc dmp export`"
         ) from None
-    except (AttributeError, TypeError, ValueError) as e:
+    except (AttributeError, TypeError, ValueError, OverflowError) as e:
         raise DMPLibraryError(f"{source}: malformed skill: {e}") from None
     if not isinstance(skill.grasps, bool):
         raise DMPLibraryError(f"{source}: 'grasps' must be true or false; got {skill.grasps!r}")
@@ -362,15 +456,36 @@ def read_skill_file(path: str | Path) -> StoredSkill:
     """A skill from an exported ``<name>.json`` file; DMPLibraryError naming the file if it is unreadable."""
     p = Path(path)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DMPLibraryError(f"cannot read the skill file {p}: {e}") from None
+        size = p.stat().st_size
+        if size > MAX_EXPORT_BYTES:
+            raise DMPLibraryError(
+                f"cannot read the skill file {p}: it is {size} bytes, more than the {MAX_EXPORT_BYTES} an exported "
+                "skill can be"
+            )
+        data = json_loads(p.read_bytes(), what=f"the skill file {p}")
+    except OSError as e:
+        raise DMPLibraryError(f"cannot read the skill file {p}: {e.strerror or e}") from None
+    except JSONInputError as e:
+        raise DMPLibraryError(str(e)) from None
     return skill_from_json_dict(data, str(p))
 
 
 def _rename_calls(calls: Iterable[str], old: str, new: str) -> list[str]:
     pattern = re.compile(rf"^dmp_publish\(\s*([\"']?){re.escape(old)}\1\s*\)$")
     return [f"dmp_publish({new})" if pattern.match(c) else c for c in calls]
+
+
+def _shell_word(text: str) -> str:
+    text = str(text)
+    return text if NAME_PATTERN.fullmatch(text) else "'" + text.replace("'", "'\\''") + "'"
+
+
+def _stored_calls(text: str) -> list[str]:
+    try:
+        calls = json_loads(text, what="a stored sequence")
+    except JSONInputError:
+        return []  # a damaged sequence names no skill; reading it reports the damage
+    return [c for c in calls if isinstance(c, str)] if isinstance(calls, list) else []
 
 
 def _calls_skill(calls: Iterable[str], name: str) -> bool:
@@ -389,22 +504,45 @@ def default_path() -> Path:
 class DMPLibrary:
     """Taught skills in one SQLite file; open with :meth:`open`, close with :meth:`close` or ``with``."""
 
-    def __init__(self, path: Path, conn: sqlite3.Connection) -> None:
+    def __init__(self, path: Path, conn: sqlite3.Connection, readonly: bool = False) -> None:
         self.path = path
+        self.readonly = readonly
         self._conn = conn
 
     # opening -----------------------------------------------------------------------------------
 
     @classmethod
-    def open(cls, path: str | Path | None = None) -> DMPLibrary:
-        """Open (creating if missing) the library at ``path`` (default: :func:`default_path`)."""
+    def open(cls, path: str | Path | None = None, *, readonly: bool = False) -> DMPLibrary:
+        """Open the library at ``path`` (default: :func:`default_path`).
+
+        For writing (the default) a missing file is created, with its folder. ``readonly`` opens an existing
+        file without creating or changing anything (a missing one is a :class:`LibraryNotFoundError`), and
+        also works on a file this user may not write.
+        """
         p = (Path(path).expanduser() if path is not None else default_path()).absolute()
         if p.is_dir():
             raise DMPLibraryError(f"the DMP library {p} is a folder; give the path of a .sqlite file")
-        _check_magic(p)
-        p.parent.mkdir(parents=True, exist_ok=True)
         try:
-            conn = sqlite3.connect(p, isolation_level=None, timeout=10.0)
+            size: int | None = p.stat().st_size  # stat only: see the module docstring on open() and locks
+        except FileNotFoundError:
+            size = None
+        except OSError as e:
+            raise DMPLibraryError(f"cannot read the DMP library {p}: {e.strerror or e}") from None
+        if size is not None and 0 < size < MIN_DATABASE_BYTES:
+            raise _corrupt(p, "it is not an SQLite database")
+        if readonly:
+            if size is None:
+                raise LibraryNotFoundError(p)
+            return cls(p, _connect_readonly(p), readonly=True)
+        if size is not None and not _writable(p):
+            raise DMPLibraryReadOnlyError(p, "this user may not write the file or its folder")
+        if size is None:
+            try:
+                p.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise DMPLibraryError(f"cannot create the folder of the DMP library {p}: {e.strerror or e}") from None
+        try:
+            conn = sqlite3.connect(p, isolation_level=None, timeout=BUSY_TIMEOUT_S)
         except sqlite3.Error as e:
             raise DMPLibraryError(f"cannot open the DMP library {p}: {e}") from None
         try:
@@ -435,6 +573,8 @@ class DMPLibrary:
     @contextmanager
     def _write(self) -> Iterator[sqlite3.Connection]:
         """One write transaction: all of it is committed, or none of it."""
+        if self.readonly:
+            raise DMPLibraryError(f"the DMP library {self.path} was opened read-only; open it for writing to change it")
         with _guard(self.path):
             self._conn.execute("BEGIN IMMEDIATE")
             try:
@@ -482,8 +622,9 @@ class DMPLibrary:
             ).fetchall()
         out = []
         for name, description, target, effects, grasps in rows:
+            self._check_row_names(name, target)
             try:
-                goal = parse_goal(json.loads(effects))
+                goal = parse_goal(json_loads(effects, what="the effects"))
             except (TypeError, ValueError) as e:
                 raise self._bad_row(name, "effects", e) from None
             out.append(LearnedSkill(name, description, target, goal, bool(grasps)))
@@ -498,7 +639,7 @@ class DMPLibrary:
         if row is None:
             return None
         try:
-            return tuple(json.loads(row[0]))
+            return tuple(json_loads(row[0], what="the sequence"))
         except (TypeError, ValueError) as e:
             raise DMPLibraryError(
                 f"the DMP library {self.path} holds a malformed sequence for sub-task {subtask!r} ({e}); "
@@ -509,7 +650,12 @@ class DMPLibrary:
         """Every stored sub-task sequence, by sub-task description."""
         with _guard(self.path):
             rows = self._conn.execute("SELECT subtask, calls FROM sequences ORDER BY subtask_key").fetchall()
-        return {s: tuple(json.loads(c)) for s, c in rows}
+        try:
+            return {s: tuple(json_loads(c, what=f"the sequence of {s!r}")) for s, c in rows}
+        except (TypeError, ValueError) as e:
+            raise DMPLibraryError(
+                f"the DMP library {self.path} holds a malformed sequence ({e}); save the skill again or re-import it"
+            ) from None
 
     def _bad_row(self, name: str, column: str, e: Exception) -> DMPLibraryError:
         return DMPLibraryError(
@@ -517,8 +663,35 @@ class DMPLibrary:
             f"delete it (`llmhrc dmp delete {name}`) and teach it again or import it from an export"
         )
 
+    def copy_to(self, dest: str | Path) -> Path:
+        """A consistent copy of the library at ``dest`` through SQLite's backup API (never a file copy)."""
+        out = Path(dest).expanduser().absolute()
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            target = sqlite3.connect(out)
+        except (OSError, sqlite3.Error) as e:
+            raise DMPLibraryError(f"cannot write a copy of the DMP library to {out}: {e}") from None
+        try:
+            with _guard(self.path):
+                self._conn.backup(target)
+        finally:
+            target.close()
+        return out
+
+    def _check_row_names(self, name: Any, target: Any) -> None:
+        """A name read from the file is checked as one being saved would be: it becomes a file name on export."""
+        for value, what in ((name, "name"), (target, "target")):
+            try:
+                check_name(value, f"skill {what}")
+            except DMPLibraryError as e:
+                raise DMPLibraryError(
+                    f"the DMP library {self.path} holds a skill with an invalid {what} ({e}); nothing was read or "
+                    f"written for it: rename it (`llmhrc dmp rename {_shell_word(name)} NEW`) or delete it"
+                ) from None
+
     def _from_row(self, row: tuple[Any, ...]) -> StoredSkill:
         name, description, target, effects, grasps, dmp, demo, frame, created, subtask = row
+        self._check_row_names(name, target)
         try:
             dmp_obj = _dmp_from_json(dmp)
         except (TypeError, ValueError) as e:
@@ -528,14 +701,14 @@ class DMPLibrary:
         except (TypeError, ValueError, OSError) as e:
             raise self._bad_row(name, "demo", e) from None
         try:
-            f = [float(v) for v in json.loads(frame)]
+            f = [float(v) for v in json_loads(frame, what="the frame")]
             if len(f) != 7:
                 raise ValueError(f"expected 7 numbers, got {len(f)}")
             frame_obj = Pose(tuple(f[:3]), tuple(f[3:]))  # type: ignore[arg-type]
         except (TypeError, ValueError) as e:
             raise self._bad_row(name, "frame", e) from None
         try:
-            goal = parse_goal(json.loads(effects))
+            goal = parse_goal(json_loads(effects, what="the effects"))
         except (TypeError, ValueError) as e:
             raise self._bad_row(name, "effects", e) from None
         return StoredSkill(
@@ -559,9 +732,22 @@ class DMPLibrary:
 
         Refuses a name already in the library unless ``replace``.
         """
-        clean = _check_skill(skill)
+        return self.save_all([skill], replace)[0]
+
+    def save_all(self, skills: Iterable[StoredSkill], replace: bool = False) -> list[StoredSkill]:
+        """Store several skills (a demonstration's segments) in one transaction: all of them, or none.
+
+        Every skill is checked first; two with one name, or a name already in the library (unless
+        ``replace``), store nothing.
+        """
+        clean = [_check_skill(s) for s in skills]
+        names = [s.name for s in clean]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise DMPLibraryError(f"two skills to save are both named {', '.join(twice)}: give each its own name")
         with self._write() as conn:
-            self._insert(conn, clean, replace)
+            for s in clean:
+                self._insert(conn, s, replace)
         return clean
 
     def _insert(self, conn: sqlite3.Connection, s: StoredSkill, replace: bool) -> None:
@@ -605,7 +791,7 @@ class DMPLibrary:
             conn.execute("DELETE FROM skills WHERE name = ?", (name,))
             dropped = []
             for key, subtask, calls in conn.execute("SELECT subtask_key, subtask, calls FROM sequences").fetchall():
-                if _calls_skill(json.loads(calls), name):
+                if _calls_skill(_stored_calls(calls), name):
                     conn.execute("DELETE FROM sequences WHERE subtask_key = ?", (key,))
                     dropped.append(subtask)
         return dropped
@@ -626,7 +812,7 @@ class DMPLibrary:
                 )
             conn.execute("UPDATE skills SET name = ? WHERE name = ?", (new, old))
             for key, calls in conn.execute("SELECT subtask_key, calls FROM sequences").fetchall():
-                before = json.loads(calls)
+                before = _stored_calls(calls)
                 after = _rename_calls(before, old, new)
                 if after != before:
                     conn.execute("UPDATE sequences SET calls = ? WHERE subtask_key = ?", (json.dumps(after), key))
@@ -707,29 +893,70 @@ def _corrupt(path: Path, why: str) -> DMPLibraryError:
 
 @contextmanager
 def _guard(path: Path) -> Iterator[None]:
-    """SQLite errors as DMPLibraryErrors that name the file."""
+    """SQLite errors as DMPLibraryErrors that name the file and say what to do."""
     try:
         yield
     except sqlite3.OperationalError as e:
-        if "locked" in str(e) or "busy" in str(e):
+        text = str(e)
+        if "locked" in text or "busy" in text:
             raise DMPLibraryError(
                 f"the DMP library {path} is busy (another llmhrc process is writing it): try again"
             ) from None
-        raise _corrupt(path, str(e)) from None
+        if "readonly" in text or "read-only" in text:
+            raise DMPLibraryReadOnlyError(path, text) from None
+        if "unable to open" in text:
+            raise DMPLibraryError(
+                f"cannot open the DMP library {path} ({text}): check that the file and its folder may be read, and "
+                f"that SQLite may create {path.name}-shm beside it"
+            ) from None
+        if "disk I/O" in text or "disk is full" in text:
+            raise DMPLibraryError(
+                f"cannot use the DMP library {path}: {text} (is the disk full, or was the file moved or deleted "
+                "while in use?); nothing was changed by this request"
+            ) from None
+        raise _corrupt(path, text) from None
     except sqlite3.DatabaseError as e:
-        raise _corrupt(path, str(e)) from None
+        text = str(e)
+        raise _corrupt(path, "it is not an SQLite database" if "not a database" in text else text) from None
 
 
-def _check_magic(path: Path) -> None:
+def _writable(p: Path) -> bool:
+    """Whether this process may write ``p`` and create files beside it (SQLite's -wal and -shm)."""
+    return os.access(p, os.W_OK) and os.access(p.parent, os.W_OK)
+
+
+def _connect_readonly(p: Path) -> sqlite3.Connection:
+    """A connection that reads ``p`` and never writes it; an empty file reads as an empty library.
+
+    SQLite reads a WAL-mode file only where it may create the -shm file beside it. Where this process
+    may not (a read-only folder or file system), the file is opened ``immutable``: read as it is, without
+    locks, which is sound because no process of this user can be writing it.
+    """
+    query = "mode=ro" if _writable(p) else "mode=ro&immutable=1"
+    uri = "file:" + urllib.parse.quote(str(p)) + "?" + query
     try:
-        with path.open("rb") as f:
-            head = f.read(len(SQLITE_MAGIC))
-    except FileNotFoundError:
-        return
-    except OSError as e:
-        raise DMPLibraryError(f"cannot read the DMP library {path}: {e}") from None
-    if head and head != SQLITE_MAGIC:
-        raise _corrupt(path, "it is not an SQLite database")
+        conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S)
+    except sqlite3.Error as e:
+        raise DMPLibraryError(f"cannot open the DMP library {p}: {e}") from None
+    try:
+        with _guard(p):
+            _inspect(conn, p)
+            version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+            if version == SCHEMA_VERSION:
+                _check_tables(conn, p)
+                return conn
+    except BaseException:
+        conn.close()
+        raise
+    conn.close()
+    if version > 0:
+        raise DMPLibraryError(
+            f"the DMP library {p} has the older schema version {version}: open it once for writing (for example "
+            "`llmhrc dmp import`) to bring it forward"
+        )
+    empty = sqlite3.connect(":memory:", isolation_level=None)  # an empty file: nothing stored yet
+    _migrate(empty)
+    return empty
 
 
 def _inspect(conn: sqlite3.Connection, path: Path) -> None:

@@ -7,12 +7,12 @@ for feasibility like any other.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from llmhrc.core.goals import Goal, parse_goal
+from llmhrc.core.jsonsafe import loads
 from llmhrc.skills.basic import BASIC_LIBRARY, Param, SkillSpec
 
 DMP_PUBLISH = SkillSpec(
@@ -57,16 +57,21 @@ def skill_table(learned: Iterable[LearnedSkill]) -> Mapping[str, LearnedSkill]:
 
 def skill_from_dict(d: Mapping[str, object]) -> LearnedSkill:
     """A declaration ``{"name", "description", "target", "effects": ["door_open(oven)"], "grasps"}``."""
+    if not isinstance(d, Mapping):
+        raise ValueError(f"a learned skill must be an object with name, target and effects; got {str(d)[:60]}")
+    effects = d.get("effects", ())
+    if not isinstance(effects, list | tuple) or not all(isinstance(e, str) for e in effects):
+        raise ValueError(f"the effects of learned skill {str(d.get('name'))[:60]!r} must be a list of predicates")
     try:
         return LearnedSkill(
             name=str(d["name"]),
             description=str(d.get("description", "")),
             target=str(d["target"]),
-            effects=parse_goal(list(d.get("effects", ()))),  # type: ignore[call-overload]
+            effects=parse_goal(list(effects)),
             grasps=bool(d.get("grasps", False)),
         )
     except KeyError as e:
-        raise ValueError(f"a learned skill needs {e.args[0]!r}: {dict(d)}") from None
+        raise ValueError(f"a learned skill needs {e.args[0]!r} (it has: {', '.join(map(str, d))[:120]})") from None
 
 
 def skill_to_dict(s: LearnedSkill) -> dict[str, object]:
@@ -82,9 +87,9 @@ def skill_to_dict(s: LearnedSkill) -> dict[str, object]:
 def load_skill_declarations(path: str | Path) -> list[LearnedSkill]:
     """Learned skills declared in a JSON file (a list of ``skill_from_dict`` objects)."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise ValueError(f"cannot read skill declarations from {path}: {e}") from None
+        data = loads(Path(path).read_bytes(), what=f"the skill declarations {path}", max_bytes=16 * 2**20)
+    except OSError as e:
+        raise ValueError(f"cannot read skill declarations from {path}: {e.strerror or e}") from None
     if not isinstance(data, list):
         raise ValueError(f"{path}: expected a JSON list of skills")
     return [skill_from_dict(d) for d in data]

@@ -3,9 +3,15 @@
 ``create_app(session, token)`` builds the FastAPI app; ``llmhrc serve`` runs it with uvicorn. The
 page (``/``) shows the chat, the plan tree with live status, the head camera, the run controls,
 the teaching panel and the DMP library. Every ``/api/*`` call and the ``/ws`` websocket need the
-token (see :mod:`llmhrc.ui.auth`). The head camera is a plain ``<img>`` that the page reloads from
-``GET /api/camera.jpg?token=…`` a few times a second, each request issued when the last frame
-has arrived, so a slow link never queues frames.
+token (see :mod:`llmhrc.ui.auth`, which also checks the Host and the Origin). The head camera is a
+plain ``<img>`` that the page reloads from ``GET /api/camera.jpg?token=…`` a few times a second,
+each request issued when the last frame has arrived, so a slow link never queues frames.
+
+Whatever a client sends, the server answers with a 4xx that says what was wrong and never echoes
+more than :data:`MAX_ECHO` characters of it: bodies over :data:`MAX_BODY_BYTES` are refused unread
+(413), validation errors carry no copy of the input, replies are ASCII-escaped JSON (so a lone
+surrogate cannot break their encoding), and every websocket frame is parsed inside a guard that
+answers an error and keeps the connection (and a demonstration) going.
 """
 
 from __future__ import annotations
@@ -22,17 +28,20 @@ from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
-from fastapi import APIRouter, Depends, FastAPI, Request, WebSocket, WebSocketDisconnect
-from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
+from fastapi import APIRouter, Depends, FastAPI, Request, WebSocket
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.security import HTTPBearer
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 from starlette.concurrency import run_in_threadpool
 
 from llmhrc.core.errors import LlmhrcError
+from llmhrc.core.jsonsafe import JSONInputError
+from llmhrc.core.jsonsafe import loads as json_loads
+from llmhrc.core.text import MAX_COMMAND_LENGTH, command_text
 from llmhrc.runtime.events import Event, EventBus
-from llmhrc.ui.auth import TokenMiddleware
+from llmhrc.ui.auth import LOCAL_HOSTS, TokenMiddleware
 
 STATIC = Path(__file__).parent / "static"
 PAGE_HEADERS = {
@@ -45,12 +54,23 @@ PAGE_HEADERS = {
     "Cache-Control": "no-cache",
     "X-Content-Type-Options": "nosniff",
 }
+DOCS_HEADERS = {
+    # Swagger UI from the package's own files; its styles set inline, so style-src allows that, scripts not
+    "Content-Security-Policy": (
+        "default-src 'self'; img-src 'self' data:; connect-src 'self'; style-src 'self' 'unsafe-inline'; "
+        "script-src 'self'; object-src 'none'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+    ),
+    "Referrer-Policy": "no-referrer",
+    "X-Content-Type-Options": "nosniff",
+    "X-Frame-Options": "DENY",
+    "Cache-Control": "no-cache",
+}
 NO_STORE = {"Cache-Control": "no-store"}
 WS_QUEUE_LIMIT = 10_000  # events waiting for one websocket client
-FAVICON = (
-    "data:image/svg+xml,%3Csvg xmlns='http://www.w3.org/2000/svg' viewBox='0 0 16 16'%3E%3Ccircle cx='8' cy='8' "
-    "r='7' fill='%232563eb'/%3E%3C/svg%3E"
-)
+MAX_BODY_BYTES = 64 * 1024  # of one request; the largest real one (a plan edit) is well under 1 kB
+MAX_WS_MESSAGE_BYTES = 16 * 1024
+MAX_ECHO = 200  # characters of a client's input that an error may quote
+MAX_ERRORS = 10  # validation errors reported per request
 
 
 class SupervisedSession(Protocol):
@@ -73,7 +93,7 @@ class SupervisedSession(Protocol):
     def teleop(self, message: str | dict[str, Any]) -> None: ...
     def teleop_lost(self, why: str = ...) -> None: ...
     def teach_stop(self) -> dict[str, Any]: ...
-    def teach_save(self, names: dict[str, str] | None = None) -> dict[str, Any]: ...
+    def teach_save(self, names: dict[str, str] | None = None, replace: bool = False) -> dict[str, Any]: ...
     def teach_discard(self) -> None: ...
     def status(self) -> dict[str, Any]: ...
     def camera_jpeg(self) -> bytes | None: ...
@@ -85,7 +105,12 @@ class SupervisedSession(Protocol):
 class CommandRequest(BaseModel):
     """A natural-language command for the robot."""
 
-    command: str = Field(min_length=1, max_length=1000, examples=["warm up the apple"])
+    command: str = Field(min_length=1, max_length=MAX_COMMAND_LENGTH, examples=["warm up the apple"])
+
+    @field_validator("command")
+    @classmethod
+    def _plain_text(cls, value: str) -> str:
+        return command_text(value)
 
 
 class AnswerRequest(BaseModel):
@@ -138,9 +163,15 @@ class TeleopRequest(BaseModel):
 
 
 class TeachSaveRequest(BaseModel):
-    """Save the proposed skills, optionally renamed: ``{"suggested_name": "chosen_name"}``."""
+    """Save the proposed skills, optionally renamed: ``{"suggested_name": "chosen_name"}``.
 
-    names: dict[str, str] | None = Field(default=None, examples=[{"open_oven_handle": "open_oven_handle"}])
+    A chosen name that another skill of the library already has is refused (409) unless ``replace``.
+    """
+
+    names: dict[str, str] | None = Field(
+        default=None, max_length=16, examples=[{"open_oven_handle": "open_oven_handle"}]
+    )
+    replace: bool = Field(default=False, description="overwrite library skills that already have a chosen name")
 
 
 # --- errors ---------------------------------------------------------------------------------------
@@ -169,8 +200,93 @@ def _message(exc: Exception) -> str:
     return str(text) or type(exc).__name__
 
 
+class SafeJSONResponse(JSONResponse):
+    """JSON with every non-ASCII character escaped: text from a client (a lone surrogate) cannot break it."""
+
+    def render(self, content: Any) -> bytes:
+        return json.dumps(content, ensure_ascii=True, allow_nan=False, separators=(",", ":"), default=str).encode()
+
+
 async def _session_error(request: Request, exc: Exception) -> JSONResponse:
-    return JSONResponse({"detail": _message(exc)}, status_code=_error_status(exc))
+    return SafeJSONResponse({"detail": _message(exc)}, status_code=_error_status(exc))
+
+
+def _clip(text: str, limit: int = MAX_ECHO) -> str:
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
+    """422 that says where and what, never a copy of the input (10 MB in must not be 10 MB out)."""
+    errors = exc.errors() if isinstance(exc, RequestValidationError) else []
+    detail = [
+        {
+            "loc": [str(part)[:60] for part in e.get("loc", ())][:8],
+            "msg": _clip(str(e.get("msg", ""))),
+            "type": str(e.get("type", ""))[:60],
+        }
+        for e in errors[:MAX_ERRORS]
+    ]
+    if len(errors) > MAX_ERRORS:
+        detail.append({"loc": [], "msg": f"and {len(errors) - MAX_ERRORS} more errors", "type": "truncated"})
+    return SafeJSONResponse({"detail": detail}, status_code=422)
+
+
+async def _unexpected_error(request: Request, exc: Exception) -> JSONResponse:
+    """A bug must still answer in JSON, without a traceback or the input (the server logs it)."""
+    import logging
+
+    logging.getLogger("llmhrc.ui").exception("unexpected error in %s %s", request.method, request.url.path)
+    return SafeJSONResponse(
+        {"detail": f"internal error ({type(exc).__name__}); the server log has the details"}, status_code=500
+    )
+
+
+class BodyLimitMiddleware:
+    """Refuse a request body over ``limit`` bytes with 413, declared or streamed, before the app reads it."""
+
+    def __init__(self, app: Any, limit: int = MAX_BODY_BYTES) -> None:
+        self.app = app
+        self.limit = limit
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = next((v for k, v in scope.get("headers", ()) if k == b"content-length"), None)
+        if declared is not None and (not declared.isdigit() or int(declared) > self.limit):
+            await self._refuse(send)
+            return
+        seen = 0
+        too_big = False
+
+        async def counted() -> Any:
+            nonlocal seen, too_big
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.limit:
+                    too_big = True
+                    return {"type": "http.disconnect"}
+            return message
+
+        started = False
+
+        async def tracked(message: Any) -> None:
+            nonlocal started
+            if too_big and not started:
+                return  # the app saw a disconnect; the 413 goes out instead
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        await self.app(scope, counted, tracked)
+        if too_big and not started:
+            await self._refuse(send)
+
+    async def _refuse(self, send: Any) -> None:
+        body = json.dumps({"detail": f"the request body is larger than {self.limit} bytes"}).encode()
+        headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+        await send({"type": "http.response.start", "status": 413, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
 
 
 # --- the app --------------------------------------------------------------------------------------
@@ -179,8 +295,11 @@ async def _session_error(request: Request, exc: Exception) -> JSONResponse:
 NO_TELEMETRY = {"tracing": False, "metrics": False, "logs": False, "operation_spans": False, "auto_configure": False}
 
 
-def create_app(session: SupervisedSession, token: str) -> FastAPI:
-    """The supervisor for ``session``; every API call and the websocket need ``token``."""
+def create_app(session: SupervisedSession, token: str, *, hosts: Any = LOCAL_HOSTS) -> FastAPI:
+    """The supervisor for ``session``; every API call and the websocket need ``token``.
+
+    ``hosts``: the Host names it answers to (``llmhrc.ui.auth.allowed_hosts`` makes them for an address).
+    """
     plots = _PlotCache()
 
     @contextlib.asynccontextmanager
@@ -195,18 +314,24 @@ def create_app(session: SupervisedSession, token: str) -> FastAPI:
         version=_version(),
         summary="Command, watch and teach the robot: the JSON API behind the web page.",
         description=(
-            "Every `/api/*` call needs the token: `Authorization: Bearer <token>` (the Authorize button), or "
+            "Every `/api/*` call needs the token: `Authorization: Bearer <token>` (the Authorize button). Only "
+            "the image routes (`/api/camera.jpg`, `/api/skills/{name}/plot.png`) and the websocket also take "
             "`?token=<token>` in the URL. Events stream over the websocket `/ws?token=<token>`: first the "
             "bus history, then live, one JSON object per message (`Event.to_dict()`); send "
-            '`{"type": "teleop", "vx": 0.05, ...}` over it to drive the robot while teaching.'
+            '`{"type": "teleop", "vx": 0.05, ...}` over it to drive the robot while teaching. Requests that '
+            "change state must come from this server's own page (or from no browser page at all)."
         ),
         docs_url=None,
         redoc_url=None,
         lifespan=lifespan,
+        default_response_class=SafeJSONResponse,
     )
-    app.add_middleware(TokenMiddleware, token=token)
+    app.add_middleware(TokenMiddleware, token=token, hosts=hosts)
+    app.add_middleware(BodyLimitMiddleware)  # outermost: an oversized body is refused before anything else
     app.add_exception_handler(LlmhrcError, _session_error)
     app.add_exception_handler(ValueError, _session_error)
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(Exception, _unexpected_error)
     app.include_router(_api(session, plots))
     _add_page(app)
     _add_docs(app)
@@ -230,7 +355,7 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
     @api.post("/command", tags=["run"])
     def command(body: CommandRequest) -> dict[str, Any]:
         """Give the robot a command: perceive and plan in the background; a question or the plan comes as an event."""
-        session.submit(body.command.strip())
+        session.submit(body.command)
         return session.status()
 
     @api.post("/answer", tags=["run"])
@@ -299,8 +424,13 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
 
     @api.post("/teach/save", tags=["teach"])
     def teach_save(body: TeachSaveRequest | None = None) -> dict[str, Any]:
-        """Save the proposed skills in the DMP library (optionally renamed) and update the sub-task's sequence."""
-        return session.teach_save((body or TeachSaveRequest()).names)
+        """Save the proposed skills in the DMP library (optionally renamed) and update the sub-task's sequence.
+
+        Every name is checked before anything is written: a bad name is 400, two segments of one name or a
+        name another skill already has (without ``replace``) 409; the demonstration is kept either way.
+        """
+        body = body or TeachSaveRequest()
+        return session.teach_save(body.names, body.replace)
 
     @api.post("/teach/discard", tags=["teach"])
     def teach_discard() -> dict[str, Any]:
@@ -368,15 +498,15 @@ def _library_path(session: SupervisedSession) -> Path:
 def _library_skills(session: SupervisedSession) -> list[Any]:
     from llmhrc.skills.dmp_library import DMPLibrary
 
-    # SQLite connections belong to the thread that opened them: one of our own per request
-    with DMPLibrary.open(_library_path(session)) as lib:
+    # SQLite connections belong to the thread that opened them: one of our own per request, read-only
+    with DMPLibrary.open(_library_path(session), readonly=True) as lib:
         return lib.skills()
 
 
 def _library_skill(session: SupervisedSession, name: str) -> Any:
     from llmhrc.skills.dmp_library import DMPLibrary
 
-    with DMPLibrary.open(_library_path(session)) as lib:
+    with DMPLibrary.open(_library_path(session), readonly=True) as lib:
         return lib.load(name)
 
 
@@ -430,28 +560,14 @@ def _add_page(app: FastAPI) -> None:
 
 
 def _add_docs(app: FastAPI) -> None:
-    """Swagger UI at /docs, from the ``swagger-ui-bundle-v2`` package's files when installed (offline), else its CDN."""
-    assets: dict[str, str] = {}
-    try:
-        from swagger_ui_bundle import swagger_ui_path  # type: ignore[import-not-found]
+    """Swagger UI at /docs from the ``swagger-ui-bundle-v2`` package's files (offline), under a strict CSP."""
+    from swagger_ui_bundle import swagger_ui_path  # type: ignore[import-not-found]
 
-        app.mount("/docs-assets", StaticFiles(directory=str(swagger_ui_path)), name="docs-assets")
-        assets = {
-            "swagger_js_url": "/docs-assets/swagger-ui-bundle.js",
-            "swagger_css_url": "/docs-assets/swagger-ui.css",
-        }
-    except ImportError:
-        pass
+    app.mount("/docs-assets", StaticFiles(directory=str(swagger_ui_path)), name="docs-assets")
 
     @app.get("/docs", include_in_schema=False)
-    def docs() -> HTMLResponse:
-        return get_swagger_ui_html(
-            openapi_url=app.openapi_url or "/openapi.json",
-            title=f"{app.title} — API",
-            swagger_favicon_url=FAVICON,
-            swagger_ui_parameters={"persistAuthorization": True},
-            **assets,
-        )
+    def docs() -> FileResponse:
+        return FileResponse(STATIC / "docs.html", media_type="text/html", headers=DOCS_HEADERS)
 
 
 def _add_websocket(app: FastAPI, session: SupervisedSession) -> None:
@@ -478,11 +594,14 @@ def _add_websocket(app: FastAPI, session: SupervisedSession) -> None:
         drove = False
         try:
             while True:
-                reply, teleop = await _handle_message(session, await ws.receive_text())
+                message = await ws.receive()
+                if message["type"] == "websocket.disconnect":
+                    break
+                reply, teleop = await _guarded(session, message)
                 drove |= teleop
                 if reply is not None:
                     await ws.send_text(json.dumps(reply))
-        except WebSocketDisconnect:
+        except (RuntimeError, OSError):  # the connection went away mid-send
             pass
         finally:
             unsubscribe()
@@ -511,23 +630,42 @@ def _event_json(ev: Event) -> str:
     return json.dumps(ev.to_dict(), default=str)
 
 
+async def _guarded(session: SupervisedSession, message: Any) -> tuple[dict[str, Any] | None, bool]:
+    """One frame, whatever it holds: the reply (an error for anything malformed) and whether it drove the robot.
+
+    Nothing a client sends ends the connection or a demonstration: a bad frame gets an error reply.
+    """
+    text = message.get("text")
+    if text is None:
+        return _ws_error('send text frames of JSON, e.g. {"type": "ping"}; binary frames are not read'), False
+    if len(text) > MAX_WS_MESSAGE_BYTES:
+        return _ws_error(f"a websocket message may be at most {MAX_WS_MESSAGE_BYTES} characters"), False
+    try:
+        return await _handle_message(session, text)
+    except Exception as e:  # a bug must not end the connection (and the demonstration with it)
+        import logging
+
+        logging.getLogger("llmhrc.ui").exception("websocket message failed")
+        return _ws_error(f"the message could not be handled ({type(e).__name__}); it was ignored"), False
+
+
 async def _handle_message(session: SupervisedSession, text: str) -> tuple[dict[str, Any] | None, bool]:
     """Act on one message from the page; returns the reply for it (or None) and whether it drove the robot."""
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError:
-        return _ws_error('a websocket message must be JSON, e.g. {"type": "teleop", "vx": 0.05}'), False
+        data = json_loads(text, what="the message", max_depth=4)
+    except JSONInputError as e:
+        return _ws_error(f'{_clip(str(e))}; send JSON, e.g. {{"type": "teleop", "vx": 0.05}}'), False
     if not isinstance(data, dict) or "type" not in data:
         return _ws_error('a websocket message must be an object with a "type" (teleop or ping)'), False
     kind = data.pop("type")
     if kind == "ping":
         return {"kind": "pong"}, False
     if kind != "teleop":
-        return _ws_error(f"unknown websocket message type {kind!r}; use teleop or ping"), False
+        return _ws_error(f"unknown websocket message type {_clip(repr(kind), 60)}; use teleop or ping"), False
     try:
         await run_in_threadpool(session.teleop, data)
     except (LlmhrcError, ValueError) as e:
-        return _ws_error(_message(e)), False
+        return _ws_error(_clip(_message(e))), False
     return None, True
 
 

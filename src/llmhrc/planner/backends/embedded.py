@@ -86,7 +86,7 @@ class EmbeddedConfig:
         path = Path(given).expanduser()
         if not path.is_file():
             raise LLMUnavailableError(f"GGUF model file {path} does not exist: give the path of a .gguf file")
-        return path
+        return _check_gguf(path, "GGUF model file")
 
     def lora_path(self) -> Path | None:
         given = setting("llm", "lora", ENV_LORA, self.lora)
@@ -96,9 +96,21 @@ class EmbeddedConfig:
             path = Path(given).expanduser()
             if not path.is_file():
                 raise LLMUnavailableError(f"LoRA adapter {path} does not exist: give a .gguf adapter, or 'none'")
-            return path
+            return _check_gguf(path, "LoRA adapter")
         shipped = shipped_adapter()
         return shipped if shipped.is_file() and self.model_path() == default_model_path() else None
+
+
+def _check_gguf(path: Path, what: str) -> Path:
+    """``path`` if it starts as a GGUF file does, else an error that says so (before llama-server is started)."""
+    try:
+        with path.open("rb") as f:
+            magic = f.read(4)
+    except OSError as e:
+        raise LLMUnavailableError(f"cannot read the {what} {path}: {e.strerror or e}") from None
+    if magic != b"GGUF":
+        raise LLMUnavailableError(f"the {what} {path} is not a GGUF file (it does not start with 'GGUF')")
+    return path
 
 
 def shipped_adapter() -> Path:

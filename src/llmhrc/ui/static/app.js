@@ -364,6 +364,13 @@ function renderPlan(st, force = false) {
   const plan = st.plan;
   $("plan-command").textContent = st.command ? `“${st.command}”` : "";
   $("review-bar").hidden = st.state !== "review";
+  // a plan the feasibility check rejects runs only when the person says so, having read why
+  const blocked = st.state === "review" ? st.blocked : null;
+  $("review-text").textContent = blocked
+    ? `This plan cannot work as it is: ${blocked}. Edit it, give another command, or run it anyway.`
+    : "Review the plan: edit steps if needed, then run it.";
+  $("btn-approve").disabled = Boolean(blocked);
+  $("btn-run-anyway").hidden = !blocked;
   renderHelp(st);
   const typing = document.activeElement?.classList.contains("replace-input");
   if (!force && ui.editing && typing) return; // do not wipe a call being typed
@@ -806,6 +813,7 @@ $("btn-stop").addEventListener("click", () => act("/api/stop"));
 $("btn-estop").addEventListener("click", () => act("/api/estop"));
 $("btn-reset").addEventListener("click", () => act("/api/reset"));
 $("btn-approve").addEventListener("click", () => act("/api/approve"));
+$("btn-run-anyway").addEventListener("click", () => act("/api/approve_anyway"));
 
 // ---------------------------------------------------------------------------------------- skills page
 
