@@ -129,7 +129,11 @@ def test_skills_saved_while_other_processes_list_show_export_and_save_are_all_ke
 
 
 def test_a_read_only_verb_in_another_process_never_empties_a_holders_library(tmp_path, exported):
-    """The issue's 5-second reproduction: A holds the library and saves, B lists, A saves again and closes."""
+    """The issue's 5-second sequence: A holds the library and saves, B lists, A saves again and closes.
+
+    On this machine the sequence alone kept both skills on the old code too; the loss needs the timing of
+    the stress test above, which fails there. This one guards the exact steps the report gave.
+    """
     path = tmp_path / "lib.sqlite"
     env = _env(tmp_path)
     from llmhrc.skills.dmp_library import read_skill_file
