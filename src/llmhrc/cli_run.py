@@ -104,20 +104,18 @@ def drive_session(
         if state == "review":
             print_plan(session)
             blocked = st.get("blocked")
-            if blocked and not run_infeasible:
-                if yes or not sys.stdin.isatty():
-                    console.print(
-                        f"[yellow]not running this plan[/]: {escape(blocked)}. Rephrase the command, or pass "
-                        "--run-infeasible to run it all the same",
-                        highlight=False,
-                    )
-                    return "review"
-                if Prompt.ask("the plan is not feasible: run it anyway?", choices=["y", "n"], default="n",
-                              console=console) != "y":  # fmt: skip
-                    return "review"
-                session.approve_anyway()
-                continue
             if blocked:
+                if not run_infeasible:
+                    if yes or not sys.stdin.isatty():
+                        console.print(
+                            f"[yellow]not running this plan[/]: {escape(blocked)}. Rephrase the command, or pass "
+                            "--run-infeasible to run it all the same",
+                            highlight=False,
+                        )
+                        return "review"
+                    if Prompt.ask("the plan is not feasible: run it anyway?", choices=["y", "n"], default="n",
+                                  console=console) != "y":  # fmt: skip
+                        return "review"
                 session.approve_anyway()
                 continue
             if not yes:

@@ -20,7 +20,6 @@ running task) and the trials that ran beside it are run again.
 from __future__ import annotations
 
 import os
-import shutil
 import tempfile
 import time
 from collections import deque
@@ -233,8 +232,10 @@ def evaluate(
                                    trial_fn=trial_fn, on_record=on_record)  # fmt: skip
         kept = None
         if keep_library is not None and library is not None and library.is_file():
-            keep_library.parent.mkdir(parents=True, exist_ok=True)
-            kept = Path(shutil.copy2(library, keep_library))
+            from llmhrc.skills.dmp_library import DMPLibrary
+
+            with DMPLibrary.open(library, readonly=True) as taught:
+                kept = taught.copy_to(keep_library)  # never a file copy of a WAL-mode database
     wall = time.perf_counter() - t0
     runner = f"Ray at {config.ray}" if config.ray is not None else f"{config.workers} worker process(es)"
     meta.update(

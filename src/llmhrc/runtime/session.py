@@ -52,7 +52,13 @@ from llmhrc.runtime.teach import (
     save_proposal,
     teach_task_for,
 )
-from llmhrc.skills.dmp_library import DMPLibrary, DMPLibraryError, DMPLibraryReadOnlyError, check_name
+from llmhrc.skills.dmp_library import (
+    DMPLibrary,
+    DMPLibraryError,
+    DMPLibraryReadOnlyError,
+    check_name,
+    repeated_names,
+)
 from llmhrc.teleop.devices import BrowserTeleoperator, Teleoperator
 from llmhrc.teleop.recorder import DemonstrationError
 
@@ -446,7 +452,7 @@ class Session:
                 raise TeachSaveError(f"{e}; the demonstration is kept: save it again with another name") from None
         proposal = self.proposal.renamed(names) if names else self.proposal
         chosen_names = proposal.names
-        twice = sorted({n for n in chosen_names if chosen_names.count(n) > 1})
+        twice = repeated_names(chosen_names)
         if twice:
             raise SessionError(
                 f"two segments of the demonstration would both be saved as {', '.join(twice)}: give each its own name"
@@ -674,10 +680,7 @@ class Session:
             verdict = self._verdict()
             at_k = verdict.failed_at is not None and verdict.failed_at[0] == k
             if at_k and j0 == 0 and k not in self._taught and not self._anyway:
-                if teach_task_for(plan.subtasks[k].description) is not None:
-                    self._ask_help(k, None, f"the basic library cannot do this: {verdict.reason}")
-                else:  # nothing a person can teach here: the robot does not try what cannot work
-                    self._ask_help(k, None, f"this step cannot work as planned: {verdict.reason}")
+                self._ask_help(k, None, verdict.reason)  # the robot does not try what the check says cannot work
                 return
             out = ex.run(Plan(plan.subtasks[: k + 1], plan.goal), start=(k, j0))
             self.outcome = out
@@ -717,12 +720,15 @@ class Session:
         assert self.plan is not None
         return check(self.plan, self._scene(), open_doors=self._open_doors(), learned=self._learned())
 
-    def _ask_help(self, k: int, call: int | None, reason: str) -> None:
+    def _ask_help(self, k: int, call: int | None, why: str) -> None:
+        """Hold before sub-task ``k``, which the feasibility check says cannot work (``why``): teach it, or run it."""
         assert self.plan is not None
         self.robot.hold()
         self._resume_at = (k, 0)
-        teachable = teach_task_for(self.plan.subtasks[k].description) is not None
-        options = ["teach", "run anyway", "abort"] if teachable else ["run anyway", "abort"]
+        if teach_task_for(self.plan.subtasks[k].description) is not None:
+            reason, options = f"the basic library cannot do this: {why}", ["teach", "run anyway", "abort"]
+        else:
+            reason, options = f"this step cannot work as planned: {why}", ["run anyway", "abort"]
         self.help = {"subtask": k, "call": call, "reason": reason, "options": options}
         self.reason = reason
         self.state = "needs_help"

@@ -34,6 +34,7 @@ import os
 import re
 import sqlite3
 import urllib.parse
+from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
@@ -182,6 +183,11 @@ def check_name(name: str, what: str = "skill name") -> str:
             "(action + target, e.g. open_oven_handle)"
         )
     return name
+
+
+def repeated_names(names: Iterable[str]) -> list[str]:
+    """The names that occur more than once in ``names``, sorted (two skills saved together must differ)."""
+    return sorted(n for n, count in Counter(names).items() if count > 1)
 
 
 def check_text(value: object, what: str, limit: int) -> str:
@@ -741,8 +747,7 @@ class DMPLibrary:
         ``replace``), store nothing.
         """
         clean = [_check_skill(s) for s in skills]
-        names = [s.name for s in clean]
-        twice = sorted({n for n in names if names.count(n) > 1})
+        twice = repeated_names([s.name for s in clean])
         if twice:
             raise DMPLibraryError(f"two skills to save are both named {', '.join(twice)}: give each its own name")
         with self._write() as conn:

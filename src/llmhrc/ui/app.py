@@ -21,6 +21,7 @@ import contextlib
 import functools
 import hashlib
 import json
+import logging
 import shutil
 import tempfile
 import threading
@@ -41,7 +42,7 @@ from llmhrc.core.jsonsafe import JSONInputError
 from llmhrc.core.jsonsafe import loads as json_loads
 from llmhrc.core.text import MAX_COMMAND_LENGTH, command_text
 from llmhrc.runtime.events import Event, EventBus
-from llmhrc.ui.auth import LOCAL_HOSTS, TokenMiddleware
+from llmhrc.ui.auth import LOCAL_HOSTS, TokenMiddleware, send_http_error
 
 STATIC = Path(__file__).parent / "static"
 PAGE_HEADERS = {
@@ -66,6 +67,7 @@ DOCS_HEADERS = {
     "Cache-Control": "no-cache",
 }
 NO_STORE = {"Cache-Control": "no-store"}
+log = logging.getLogger("llmhrc.ui")
 WS_QUEUE_LIMIT = 10_000  # events waiting for one websocket client
 MAX_BODY_BYTES = 64 * 1024  # of one request; the largest real one (a plan edit) is well under 1 kB
 MAX_WS_MESSAGE_BYTES = 16 * 1024
@@ -233,9 +235,7 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
 
 async def _unexpected_error(request: Request, exc: Exception) -> JSONResponse:
     """A bug must still answer in JSON, without a traceback or the input (the server logs it)."""
-    import logging
-
-    logging.getLogger("llmhrc.ui").exception("unexpected error in %s %s", request.method, request.url.path)
+    log.exception("unexpected error in %s %s", request.method, request.url.path)
     return SafeJSONResponse(
         {"detail": f"internal error ({type(exc).__name__}); the server log has the details"}, status_code=500
     )
@@ -283,10 +283,7 @@ class BodyLimitMiddleware:
             await self._refuse(send)
 
     async def _refuse(self, send: Any) -> None:
-        body = json.dumps({"detail": f"the request body is larger than {self.limit} bytes"}).encode()
-        headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
-        await send({"type": "http.response.start", "status": 413, "headers": headers})
-        await send({"type": "http.response.body", "body": body})
+        await send_http_error(send, 413, f"the request body is larger than {self.limit} bytes")
 
 
 # --- the app --------------------------------------------------------------------------------------
@@ -643,9 +640,7 @@ async def _guarded(session: SupervisedSession, message: Any) -> tuple[dict[str, 
     try:
         return await _handle_message(session, text)
     except Exception as e:  # a bug must not end the connection (and the demonstration with it)
-        import logging
-
-        logging.getLogger("llmhrc.ui").exception("websocket message failed")
+        log.exception("websocket message failed")
         return _ws_error(f"the message could not be handled ({type(e).__name__}); it was ignored"), False
 
 

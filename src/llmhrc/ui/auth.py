@@ -249,16 +249,19 @@ ORIGIN_DETAIL = "refused: the request came from another site's page; use the sup
 LOCKED_DETAIL = "too many wrong tokens from this address: wait a minute, then use the right one"
 
 
+async def send_http_error(send: Send, status: int, detail: str, headers: Iterable[tuple[bytes, bytes]] = ()) -> None:
+    """Answer an HTTP request with ``{"detail": detail}`` and ``status``, straight from an ASGI middleware."""
+    body = json.dumps({"detail": detail}).encode()
+    head = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()), *headers]
+    await send({"type": "http.response.start", "status": status, "headers": head})
+    await send({"type": "http.response.body", "body": body})
+
+
 async def _refuse(kind: str, receive: Receive, send: Send, status: int, ws_code: int, detail: str) -> None:
     if kind == "http":
-        body = json.dumps({"detail": detail}).encode()
-        headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
-        if status == 401:
-            headers.append((b"www-authenticate", b'Bearer realm="llmhrc"'))
-        if status == 429:
-            headers.append((b"retry-after", str(int(FAILURE_WINDOW_S)).encode()))
-        await send({"type": "http.response.start", "status": status, "headers": headers})
-        await send({"type": "http.response.body", "body": body})
+        extra = {401: [(b"www-authenticate", b'Bearer realm="llmhrc"')],
+                 429: [(b"retry-after", str(int(FAILURE_WINDOW_S)).encode())]}  # fmt: skip
+        await send_http_error(send, status, detail, extra.get(status, ()))
         return
     # accept, then close at once with the code, so that a browser sees why (a refused handshake reads as 1006)
     message = await receive()

@@ -80,7 +80,6 @@ class _Attempt:
     """One request's progress, shared with the thread that makes it (for the error message on a deadline)."""
 
     def __init__(self) -> None:
-        self.stage = "sent"
         self.received = 0
         self.cancel = threading.Event()
         self.body: bytes | None = None
@@ -155,7 +154,7 @@ class OpenAICompatibleBackend(LLMBackend):
 
     def _late(self, attempt: _Attempt) -> str:
         total = f"{self.config.timeout_s:g} s"
-        if attempt.stage == "receiving":
+        if attempt.received:
             what = f"was still sending its reply ({attempt.received} bytes so far) and did not finish within {total}"
         else:
             what = f"did not answer within {total}"
@@ -169,10 +168,8 @@ class OpenAICompatibleBackend(LLMBackend):
         client = self._client.with_options(timeout=per_request)
         try:
             with client.chat.completions.with_streaming_response.create(**kwargs) as response:
-                attempt.stage = "waiting"
                 chunks = []
                 for chunk in response.iter_bytes():
-                    attempt.stage = "receiving"
                     attempt.received += len(chunk)
                     if attempt.cancel.is_set():
                         return
