@@ -189,7 +189,7 @@ def test_plan_uses_the_taught_skills_of_a_dmp_library_by_their_exact_names(tmp_p
         for name, (effects, grasps) in names.items():
             lib.save(StoredSkill(name=name, description=f"taught {name}", target="oven_handle", dmp=dmp, demo=demo,
                                  frame=frame, effects=effects, grasps=grasps, subtask="open the oven"))  # fmt: skip
-    answer = json.dumps({"skills": [{"template": "open", "appliance": "oven"}]})
+    answer = json.dumps({"goal": [["door_open(oven)"]]})  # the default goal mode; the search uses the taught skills
     with RecordedServer([Reply(answer)]) as srv:
         res = runner.invoke(app, ["plan", "open the oven", "--json", "--base-url", srv.base_url, "--shots", "0",
                                   "--library", str(tmp_path / "kitchen.sqlite")])  # fmt: skip

@@ -7,9 +7,11 @@ import pytest
 from llmhrc.cli_planner import shipped_heldout
 from llmhrc.core.catalog import NOUNS
 from llmhrc.core.goals import parse_goal
-from llmhrc.evaluation.baseline import RetrievalBaseline, mentioned
+from llmhrc.evaluation.baseline import RetrievalBaseline
 from llmhrc.evaluation.corpus import HELDOUT_SEEDS, TRAIN_SEEDS, generate, templates_of, write
 from llmhrc.evaluation.planning import default_skills, load_commands
+from llmhrc.evaluation.refusals import mixed
+from llmhrc.planner.ambiguity import mentioned
 from llmhrc.planner.examples import ExampleBank, parse_skill_call, shipped_examples
 from llmhrc.planner.feasibility import check
 from llmhrc.planner.schema import plan_from_json
@@ -37,7 +39,8 @@ def test_every_target_plan_passes_the_feasibility_checker(corpus):
     for row in _rows(corpus / "train.jsonl") + _rows(corpus / "heldout.jsonl"):
         inst = instance(row["task"], row["seed"])
         plan = plan_from_json(row["plan"], library_with(LEARNED))
-        v = check(plan, inst.scene, parse_goal(row["goal"]), open_doors=inst.open_doors, learned=LEARNED)
+        start = parse_goal(row["start"])
+        v = check(plan, inst.scene, parse_goal(row["goal"]), open_doors=inst.open_doors, learned=LEARNED, facts=start)
         assert v.feasible, (row["command"], v.reason)
         calls = [parse_skill_call(s) for s in row["skills"]]
         assert expand(calls, LEARNED if row["learned"] else (), inst.scene).subtasks == plan.subtasks
@@ -52,14 +55,15 @@ def test_the_split_shares_no_phrasing_template_and_no_scene(corpus):
 
 def test_the_shipped_training_split_is_what_the_generator_makes_and_shares_no_template_with_the_heldout():
     shipped = _rows(shipped_examples())
-    again = [e.command for e in generate(len(shipped), False, 0, LEARNED)]
-    assert [r["command"] for r in shipped] == again and len(shipped) >= 1500
+    refusals = sum(1 for r in shipped if r.get("refusal"))
+    again = [e.command for e in mixed(len(shipped) - refusals, refusals, False, 0, LEARNED)]
+    assert [r["command"] for r in shipped] == again and len(shipped) - refusals >= 1500 and refusals >= 500
     assert not templates_of(shipped_examples()) & templates_of(shipped_heldout())
 
 
 def test_the_shipped_heldout_split_is_what_the_generator_makes_and_plan_eval_reads_it():
     shipped = _rows(shipped_heldout())
-    again = [e.command for e in generate(len(shipped), True, 0, LEARNED)]
+    again = [e.command for e in mixed(len(shipped), 0, True, 0, LEARNED)]
     assert [r["command"] for r in shipped] == again
     cases = load_commands(shipped_heldout())
     assert len(cases) == len(shipped) >= 200 and all(c.goal for c in cases)

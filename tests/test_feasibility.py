@@ -88,7 +88,7 @@ def test_an_unknown_learned_skill_is_infeasible():
           _c("gripper_control", "open")], "would drop apple"),
         ([_c("move_to_position", "microwave_knob"), _c("rotate_waist", 90)], "needs a grasped knob"),
         ([_c("move_to_position", "microwave_knob"), _c("gripper_control", "close"), _c("rotate_waist", -90)],
-         "wrong way"),
+         "already off"),
         ([_c("move_to_position", "microwave_handle"), _c("gripper_control", "close"), _c("base_cycle_move", 0.3, -88)],
          "must be positive"),
         ([_c("move_to_position", "microwave_handle"), _c("gripper_control", "close"), _c("base_cycle_move", 0.9, 88)],

@@ -18,13 +18,10 @@ from llmhrc.planner.planner import PlanResult
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills.learned import LearnedSkill, load_skill_declarations
 
-HELD_OUT = [
-    # a composition with an ordinal ("the right mug" → cup2)
-    ("first can you put bottle1 on plate, then place the right mug on cup1", 249965),
-    # a synonym, planned with the paper's taught oven skills
-    ("bake the fruit", 227519),
-    # two appliances, one opened by taught skills (the cabinet's latch)
-    ("first please open the cupboard, then open up the oven", 243129),
+HELD_OUT = [  # a composition with a start state, a new family, a paper family
+    ("pull the apple out of the microwave oven and shut the door", 263789),
+    ("place the cup alongside the dish", 294290),
+    ("bake the fruit", 200697),
 ]
 
 
@@ -43,7 +40,7 @@ def test_the_default_serves_the_shipped_adapter_with_zero_shot_prompts(backend, 
     assert shipped_adapter().is_file() and shipped_adapter().stat().st_size < 50e6
     assert backend.server.lora == shipped_adapter()
     assert backend.model_name.endswith("+ planner-lora.gguf")
-    assert planner.mode == "skills" and planner.examples is None
+    assert planner.mode == "goal" and planner.examples is None
 
 
 def test_three_held_out_commands_plan_correctly(planner):
@@ -52,6 +49,7 @@ def test_three_held_out_commands_plan_correctly(planner):
     for key in HELD_OUT:
         result = evaluate_case(planner, cases[key])
         assert result.executable and result.feasible, (key, result.reason, result.calls)
+        assert result.goal_correct, (key, result.understood)
         assert {str(p) for p in cases[key].goal} == set(rows[key]["goal"])
 
 
@@ -92,7 +90,7 @@ def to_names(out: PlanResult) -> list[str]:
 def test_a_skill_only_callable_by_name_is_called_when_the_command_says_its_action(planner):
     wipe = LearnedSkill("wipe_plate", "wipe the plate with the sponge", "plate")
     inst = instance("put_stack", 0)
-    with_skill = make_planner(planner.backend, [wipe])
+    with_skill = make_planner(planner.backend, [wipe], mode="skills")  # a skill with no declared effect: no goal
     out = with_skill.plan("wipe the plate", inst.scene, ())
     assert isinstance(out, PlanResult) and "dmp_publish(wipe_plate)" in [str(c) for c in out.plan.calls()]
     other = with_skill.plan("put the apple on the plate", inst.scene, ())

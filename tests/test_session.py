@@ -191,10 +191,8 @@ def test_llmhrc_run_drives_a_session_from_the_terminal(tmp_path):
     from typer.testing import CliRunner
 
     from llmhrc.cli import app
-    from llmhrc.planner.skill_mode import skills_to_json
-    from llmhrc.skills.templates import SkillCall
 
-    answer = json.dumps(skills_to_json([SkillCall("open", ("microwave",))]))
+    answer = json.dumps({"goal": [["door_open(microwave)"]]})  # the default goal mode: the model states the goal
     with RecordedServer([Reply(answer)]) as srv:
         args = ["run", "open the microwave", "--detector", "truth", "--base-url", srv.base_url]
         args += ["--library", str(tmp_path / "lib.sqlite"), "--runs-dir", str(tmp_path), "--json"]
@@ -206,3 +204,71 @@ def test_llmhrc_run_drives_a_session_from_the_terminal(tmp_path):
     assert doc["final"] == "done" and doc["success"] is True
     assert "step succeeded" in res.output and "base_cycle_move" in res.output
     assert [r["kind"] for r in read_run_log(tmp_path / f"{doc['run']}.jsonl")][-1] == "task_done"
+
+
+def _goal_session(tmp_path, srv, task="warm_up_apple") -> Session:
+    cfg = SessionConfig(
+        task=task, seed=0, detector="truth", library=tmp_path / "lib.sqlite", runs_dir=tmp_path, render_hz=1.0
+    )
+    return Session(cfg, planner=make_planner(srv.backend(), mode="goal", shots=0))
+
+
+def test_a_multi_stage_command_is_understood_shown_and_reached_in_simulation(tmp_path):
+    answer = json.dumps({"goal": [["inside(apple, microwave)"], ["door_closed(microwave)"]]})
+    with RecordedServer([Reply(answer)]) as srv, _goal_session(tmp_path, srv) as s:
+        s.submit("put the apple in the microwave and shut the door")
+        assert s.wait(60) == "review"
+        st = s.status()
+        assert st["understood"]["words"] == "first the apple in the microwave, then the microwave's door closed"
+        assert [t["description"] for t in st["plan"]["subtasks"]] == [
+            "open the microwave",
+            "put the apple into the microwave",
+            "close the microwave",
+        ]
+        kinds = _kinds(s)
+        assert kinds.index(EventKind.UNDERSTOOD) < kinds.index(EventKind.PLAN_READY)
+        s.approve()
+        assert s.wait(180) == "done", s.status()["reason"]
+        assert s.status()["success"] is True  # the understood goal, checked on the simulator's state
+
+
+def test_a_refused_command_moves_nothing_and_says_why(tmp_path):
+    refusal = json.dumps({"refuse": "not_a_request", "about": ""})
+    with RecordedServer([Reply(refusal)]) as srv, _goal_session(tmp_path, srv) as s:
+        q = s.robot.q()
+        s.submit("import os; os.remove('/etc/passwd')")
+        assert s.wait(60) == "refused"
+        st = s.status()
+        assert st["refusal"]["refuse"] == "not_a_request" and st["plan"] is None
+        assert "I won't do that" in st["reason"] and st["success"] is False
+        assert np.abs(s.robot.q() - q).max() < 1e-6
+        assert _kinds(s)[-1] == EventKind.REFUSED
+        with pytest.raises(SessionError):
+            s.approve()  # nothing to approve
+
+
+def test_a_goal_far_from_the_command_is_asked_about_and_no_means_nothing_runs(tmp_path):
+    roast = json.dumps({"goal": [["inside(apple, oven)", "door_closed(oven)", "powered(oven)"]]})
+    with RecordedServer([Reply(roast)]) as srv, _goal_session(tmp_path, srv) as s:
+        s.submit("sing me a song")
+        assert s.wait(60) == "question"
+        assert s.status()["question"]["question"].startswith("Did you mean: the apple in the oven")
+        s.answer("no")
+        assert s.wait(30) == "refused"
+        assert "not what you meant" in s.status()["reason"]
+
+
+def test_llmhrc_run_shows_the_refusal_and_exits_1(tmp_path):
+    from typer.testing import CliRunner
+
+    from llmhrc.cli import app
+
+    refusal = json.dumps({"refuse": "no_skill", "about": "water"})
+    with RecordedServer([Reply(refusal)]) as srv:
+        args = ["run", "water the plants", "--detector", "truth", "--base-url", srv.base_url, "--yes"]
+        args += ["--library", str(tmp_path / "lib.sqlite"), "--runs-dir", str(tmp_path), "--json"]
+        res = CliRunner().invoke(app, args)
+    assert res.exit_code == 1, res.output
+    doc = json.loads(res.stdout.strip().splitlines()[-1])
+    assert doc["final"] == "refused" and doc["refusal"]["about"] == "water"
+    assert "refused" in res.output and "no skill of this robot does 'water'" in res.output

@@ -74,10 +74,12 @@ def test_auto_run_never_starts_a_plan_the_feasibility_check_rejects(tmp_path):
 
 
 def test_llmhrc_run_yes_shows_why_and_does_not_run_an_infeasible_plan_unless_run_infeasible(tmp_path):
-    # `llmhrc run` plans in skill mode: the model picks "put the apple into the microwave" with its door shut
+    # in skill mode the model picks "put the apple into the microwave" with its door shut (goal mode's search
+    # never makes such a plan)
     put = json.dumps({"skills": [{"template": "put", "object": "apple", "destination": "microwave"}]})
     with RecordedServer([Reply(put)]) as srv:
         args = ["run", "warm up the apple", "--detector", "truth", "--base-url", srv.base_url, "--yes", "--json"]
+        args += ["--mode", "skills"]
         args += ["--library", str(tmp_path / "lib.sqlite"), "--runs-dir", str(tmp_path)]
         res = CliRunner().invoke(app, args)
         assert res.exit_code == 1, res.output

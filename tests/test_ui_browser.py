@@ -305,3 +305,37 @@ def test_a_plan_the_feasibility_check_rejects_shows_why_and_runs_only_on_run_any
             _wait_until(page, "document.getElementById('state').dataset.state !== 'running'", 240)
             assert any(e.kind.value == "step_started" for e in session.bus.history())
     assert not tab.errors, tab.errors
+
+
+def test_the_supervisor_shows_the_understood_goal_before_the_plan_and_a_refusal_with_its_reason(tab, tmp_path):
+    import json as _json
+
+    from llmhrc.planner.backends import RecordedServer, Reply
+    from llmhrc.planner.defaults import make_planner
+
+    page = tab.page
+    state = page.locator("#state")
+    goal = _json.dumps({"goal": [["inside(apple, microwave)"], ["door_closed(microwave)"]]})
+    refusal = _json.dumps({"refuse": "no_skill", "about": "cut"})
+    with RecordedServer([Reply(goal), Reply(refusal)]) as srv:
+        planner = make_planner(srv.backend(), mode="goal", shots=0)
+        with _serve("warm_up_apple", tmp_path / "served", planner) as (url, session):
+            page.goto(f"{url}/?token={TOKEN}")
+            page.fill("#chat-input", "put the apple in the microwave and shut the door")
+            page.press("#chat-input", "Enter")
+            expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
+            expect(page.locator("#understood-words")).to_have_text(
+                "I understood: first the apple in the microwave, then the microwave's door closed"
+            )
+            expect(page.locator("#understood-goal")).to_contain_text("inside(apple, microwave)  →  door_closed")
+            expect(page.locator(".msg-plan").first).to_contain_text("I understood:")
+            assert page.locator("#plan-tree .subtask").count() == 3
+
+            page.fill("#chat-input", "cut the apple in half")
+            page.press("#chat-input", "Enter")
+            expect(state).to_have_attribute("data-state", "refused", timeout=PLAN_TIMEOUT_MS)
+            expect(page.locator(".msg-fail").last).to_contain_text("no skill of this robot does 'cut'")
+            expect(page.locator("#understood")).to_have_class("understood refused")
+            expect(page.locator("#understood-goal")).to_contain_text("I can: put an object on or into another")
+            assert not any(e.kind.value == "step_started" for e in session.bus.history())
+    assert not tab.errors, tab.errors

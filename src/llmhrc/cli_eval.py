@@ -45,6 +45,13 @@ def eval_command(
         str | None,
         typer.Option(help="comma-separated task ids (`llmhrc sim tasks`); default: the paper's seven"),
     ] = None,
+    commands: Annotated[
+        Path | None,
+        typer.Option(
+            help="JSON lines of your own commands {command, task (the scene), seed, goal, start} run end to end "
+            "instead of the tasks, each on --trials seeds from its own"
+        ),
+    ] = None,
     trials: Annotated[
         int, typer.Option(min=1, max=COUNT_MAX, help="trials per task, on seeds 1…N (the paper: 23)")
     ] = 23,
@@ -75,13 +82,14 @@ def eval_command(
     gguf: Gguf = None,
     lora: Lora = None,
     threads: Threads = 1,
-    mode: Mode = "skills",
+    mode: Mode = "goal",
     examples: Examples = None,
     shots: Shots = None,
     similarity: SimilarityOpt = "minilm",
     max_tokens: MaxTokens = None,
 ) -> None:
-    """Run the paper's seven tasks over randomised scenes: perception, planning, feasibility, execution.
+    """Run the paper's seven tasks (or your --commands) over randomised scenes: perception, planning,
+    feasibility, execution.
 
     HRC tasks use skills taught once by the scripted demonstrator on seed 0 into a fresh library.
     Writes report.md (Tables I and II beside the paper's figures), trials.csv and plots into OUT.
@@ -96,8 +104,18 @@ def eval_command(
 
     if detector not in DETECTORS:
         raise typer.BadParameter(f"--detector must be one of {', '.join(DETECTORS)}, not {detector!r}")
-    if mode not in ("skills", "motions"):
-        raise typer.BadParameter(f"--mode must be skills or motions, not {mode!r}")
+    if mode not in ("goal", "skills", "motions"):
+        raise typer.BadParameter(f"--mode must be goal, skills or motions, not {mode!r}")
+    cases: tuple = ()
+    if commands is not None:
+        from llmhrc.evaluation.planning import load_commands
+
+        try:
+            cases = tuple(c for c in load_commands(commands) if not c.refuse and c.goal is not None)
+        except (ValueError, OSError) as e:
+            raise typer.BadParameter(str(e)) from None
+        if not cases:
+            raise typer.BadParameter(f"{commands} holds no command with a goal to reach")
     if weights is not None and not weights.is_file():
         raise typer.BadParameter(f"no ONNX model at {weights}")
     # what the trials would each find wrong with a given file, found once here before any work starts
@@ -129,6 +147,7 @@ def eval_command(
         trial_timeout_s=timeout,
         ray=ray,
         settings=settings,
+        commands=cases,
     )
     provider = {"base_url": base_url, "model": model, "api_key": api_key, "gguf": gguf, "lora": lora,
                 "threads": threads}  # fmt: skip

@@ -44,7 +44,13 @@ LibraryOpt = Annotated[
         "--library", help="a DMP library (SQLite, `llmhrc teach` writes it) whose taught skills the planner uses"
     ),
 ]
-Mode = Annotated[str, typer.Option(help="skills: the model picks sub-task templates; motions: it writes motion calls")]
+Mode = Annotated[
+    str,
+    typer.Option(
+        help="goal: the model states the goal and a search plans; skills: it picks sub-task templates; "
+        "motions: it writes motion calls"
+    ),
+]
 Examples = Annotated[
     Path | None,
     typer.Option(help="solved commands for few-shot retrieval (a corpus file); default: the shipped training split"),
@@ -145,21 +151,25 @@ def plan(
     skills: Skills = None,
     library: LibraryOpt = None,
     max_tokens: MaxTokens = None,
-    mode: Mode = "skills",
+    mode: Mode = "goal",
     examples: Examples = None,
     shots: Shots = None,
     similarity: SimilarityOpt = "minilm",
 ) -> None:
-    """Plan COMMAND in a simulated scene: sub-tasks, the paper's Pythonic code, the feasibility verdict.
+    """Plan COMMAND in a simulated scene: the understood goal, sub-tasks, the paper's Pythonic code, the
+    feasibility verdict (against --goal, or the task's goal for the task's own command, when given).
 
     Nothing moves: this only asks the planner. Exit code 0 = a feasible plan, 1 = a plan
-    that fails the feasibility check or a question, 2 = no valid plan.
+    that fails the feasibility check, a question or a refusal, 2 = no valid plan.
     """
     from llmhrc.core import LlmhrcError
     from llmhrc.core.goals import GoalSyntaxError, format_goal, parse_goal
     from llmhrc.planner.ambiguity import Clarification, with_choice
     from llmhrc.planner.code import to_code
+    from llmhrc.planner.confirm import CONFIRM, YES
+    from llmhrc.planner.feasibility import check
     from llmhrc.planner.schema import plan_to_json
+    from llmhrc.planner.understanding import Refusal
     from llmhrc.robot.sim.tasks import TASKS, instance
     from llmhrc.skills import library_with
 
@@ -178,11 +188,24 @@ def plan(
             planner = _planner(backend, learned, max_tokens, mode, examples, shots, similarity)
             out = planner.plan(command, inst.scene, the_goal, inst.open_doors)
             if isinstance(out, Clarification) and answer:
-                out = planner.plan(with_choice(command, out, answer), inst.scene, the_goal, inst.open_doors)
+                if out.cls == CONFIRM:
+                    out = (
+                        planner.plan(command, inst.scene, the_goal, inst.open_doors, understood=out.understood)
+                        if answer == YES
+                        else Refusal("not_meant", "", command)
+                    )
+                else:
+                    out = planner.plan(with_choice(command, out, answer), inst.scene, the_goal, inst.open_doors)
     except (LlmhrcError, ValueError) as e:
         if as_json:
             out_console.print_json(json.dumps({"command": command, "executable": False, "error": str(e)}))
         raise _fail(e) from None
+    if isinstance(out, Refusal):
+        if as_json:
+            out_console.print_json(json.dumps({"command": command, "executable": False, "refusal": out.to_json()}))
+        else:
+            console.print(f"[yellow]refused[/]: {escape(out.message())}", highlight=False)
+        raise typer.Exit(1)
     if isinstance(out, Clarification):
         if as_json:
             out_console.print_json(json.dumps({"command": command, "question": out.question, "choices": out.choices}))
@@ -190,6 +213,8 @@ def plan(
             console.print(f"[yellow]?[/] {escape(out.question)} ({', '.join(out.choices)}) — answer with --answer NAME")
         raise typer.Exit(1)
     v = out.verdict
+    if the_goal and out.understood is not None:  # the plan reaches its understood goal; is that the one meant?
+        v = check(out.plan, inst.scene, the_goal, open_doors=inst.open_doors, learned=planner.learned)
     if as_json:
         doc = {
             "command": out.command,
@@ -205,9 +230,18 @@ def plan(
             "attempts": out.attempts,
             "latency_s": round(out.latency_s, 3),
             "notes": list(out.notes),
+            "understood": None
+            if out.understood is None
+            else {"words": out.understood.words(), "goal": out.understood.to_json()["goal"]},
+            "teach": [{"subtask": k, "why": why} for k, why in out.teach],
         }
         out_console.print_json(json.dumps(doc))
     else:
+        if out.understood is not None:
+            u = out.understood
+            console.print(
+                f"[bold]I understood:[/] {escape(u.words())}  [dim]({escape(u.predicates())})[/]", highlight=False
+            )
         t = Table("sub-task", "motion calls", title=f"{out.command!r} on scene {seed} ({task_id})")
         for st in out.plan.subtasks:
             t.add_row(st.description, "\n".join(str(c) for c in st.calls))
@@ -219,6 +253,8 @@ def plan(
             console.print("[green]feasible[/]" + ("" if v.goal_checked else " (preconditions only: no goal known)"))
         else:
             console.print(f"[red]not feasible[/]: {escape(v.reason)}")
+        for k, why in out.teach:
+            console.print(f"[yellow]sub-task {k + 1} must be taught first[/]: {escape(why)}", highlight=False)
     raise typer.Exit(0 if v.feasible else 1)
 
 
@@ -238,12 +274,12 @@ def plan_eval(
     skills: Skills = None,
     library: LibraryOpt = None,
     max_tokens: MaxTokens = None,
-    mode: Mode = "skills",
+    mode: Mode = "goal",
     examples: Examples = None,
     shots: Shots = None,
     similarity: SimilarityOpt = "minilm",
 ) -> None:
-    """Plan every command of a set and score executability, feasibility and latency."""
+    """Plan every command of a set and score goal accuracy, refusals, executability, feasibility and latency."""
     from llmhrc.cli import _progress
     from llmhrc.core import LlmhrcError
     from llmhrc.evaluation.planning import default_commands, evaluate_case, load_commands, summarise
@@ -274,7 +310,14 @@ def plan_eval(
         t.add_row(task, str(s["n"]), f"{s['executability']:.0%}", f"{s['feasibility']:.0%}")
     t.add_row("all", str(doc["n"]), f"{doc['executability']:.0%}", f"{doc['feasibility']:.0%}", style="bold")
     out_console.print(t)
-    console.print(f"latency median {doc['latency_median_s']:.1f} s, p90 {doc['latency_p90_s']:.1f} s")
+    for key, what in (
+        ("goal_accuracy", "understood goal = the reference's"),
+        ("wrongly_refused", "in-domain commands refused"),
+        ("refused_or_asked", "commands to refuse that were refused or asked about"),
+    ):
+        if doc.get(key) is not None:
+            console.print(f"{what}: {doc[key]:.1%}")
+    console.print(f"latency median {doc['latency_median_s']:.2f} s, p90 {doc['latency_p90_s']:.2f} s")
 
 
 planner_app = typer.Typer(
@@ -302,42 +345,53 @@ def shipped_heldout() -> Path:
     return Path(str(resources.files("llmhrc.planner") / "data" / "corpus_heldout.jsonl"))
 
 
+def shipped_ood() -> Path:
+    """The shipped out-of-domain set: held-out commands the planner must refuse."""
+    from importlib import resources
+
+    return Path(str(resources.files("llmhrc.planner") / "data" / "ood_heldout.jsonl"))
+
+
 @planner_app.command("corpus")
 def planner_corpus(
-    out: Annotated[Path | None, typer.Option(help="folder for train.jsonl and heldout.jsonl")] = None,
-    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="training examples")] = 1500,
+    out: Annotated[Path | None, typer.Option(help="folder for train.jsonl, heldout.jsonl and ood.jsonl")] = None,
+    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="in-domain training examples")] = 1500,
     heldout: Annotated[
         int, typer.Option(min=1, max=COUNT_MAX, help="held-out examples (other phrasings, other scenes)")
     ] = 200,
+    refusals: Annotated[int, typer.Option(min=0, max=COUNT_MAX, help="commands to refuse, in training")] = 500,
+    ood: Annotated[
+        int, typer.Option(min=0, max=COUNT_MAX, help="held-out commands to refuse (other phrasings and fillers)")
+    ] = 200,
     seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="generator seed")] = 0,
     ship: Annotated[
-        bool, typer.Option(help="also write both splits into the package (no plans): the planner's examples")
+        bool, typer.Option(help="also write the splits into the package (no plans): the planner's examples")
     ] = False,
 ) -> None:
-    """Generate the command corpus: the paper's task families in many phrasings over random scenes."""
+    """Generate the command corpus: task families, compositions and refusals in many phrasings over random scenes."""
     from llmhrc.cli import _progress
-    from llmhrc.evaluation.corpus import generate, write
+    from llmhrc.evaluation.corpus import write
     from llmhrc.evaluation.planning import paper_skills
+    from llmhrc.evaluation.refusals import mixed
+    from llmhrc.planner.examples import shipped_examples
 
     folder = out or _corpus_dir()
     learned = list(paper_skills())
+    jobs = (("train", train, refusals, False), ("heldout", heldout, 0, True), ("ood", 0, ood, True))
+    shipped = {"train": shipped_examples(), "heldout": shipped_heldout(), "ood": shipped_ood()}
     with _progress() as bar:
         counts = {}
-        for name, n, held in (("train", train, False), ("heldout", heldout, True)):
-            job = bar.add_task(name, total=n)
-
-            def tick(examples, job=job):
-                for e in examples:
-                    bar.advance(job)
-                    yield e
-
-            examples = list(tick(generate(n, held, seed, learned)))
-            counts[name] = write(folder / f"{name}.jsonl", iter(examples))
+        for name, n, r, held in jobs:
+            job = bar.add_task(name, total=n + r)
+            rows = mixed(n, r, held, seed, learned)
+            bar.update(job, completed=n + r)
+            counts[name] = write(folder / f"{name}.jsonl", iter(rows))
             if ship:
-                from llmhrc.planner.examples import shipped_examples
-
-                write(shipped_heldout() if held else shipped_examples(), iter(examples), with_plan=False)
-    console.print(f"wrote {counts['train']} training and {counts['heldout']} held-out examples to {folder}")
+                write(shipped[name], iter(rows), with_plan=False)
+    console.print(
+        f"wrote {counts['train']} training, {counts['heldout']} held-out and {counts['ood']} out-of-domain "
+        f"examples to {folder}"
+    )
 
 
 @planner_app.command("baseline")
@@ -372,7 +426,7 @@ def planner_train(
     gguf_out: Annotated[
         Path | None, typer.Option(help="where the llama.cpp adapter goes (default: the package's shipped adapter)")
     ] = None,
-    mode: Mode = "skills",
+    mode: Mode = "goal",
     shots: Annotated[
         int, typer.Option(min=0, max=SHOTS_MAX, help="nearest examples in each training prompt (0: zero-shot)")
     ] = 0,
@@ -382,8 +436,14 @@ def planner_train(
     lr: Annotated[float, typer.Option(help="learning rate (AdamW, linear decay)")] = 1e-3,
     rank: Annotated[int, typer.Option(help="LoRA rank")] = 16,
     threads: Threads = 2,
-    bf16: Annotated[bool, typer.Option(help="bfloat16 autocast (faster on CPUs with AMX/AVX512-BF16)")] = True,
+    bf16: Annotated[
+        bool | None,
+        typer.Option(
+            help="bfloat16 autocast; default: on where the CPU has AMX or AVX512-BF16 (elsewhere it is ~7× slower)"
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="shuffling and initialisation seed")] = 0,
+    resume: Annotated[bool, typer.Option(help="go on from the adapter of an earlier run in --out")] = False,
 ) -> None:
     """Fine-tune the embedded SmolLM2 on the corpus (LoRA) and convert the adapter for llama-server.
 
@@ -394,14 +454,15 @@ def planner_train(
     from llmhrc.cli import _progress
     from llmhrc.core import LlmhrcError
     from llmhrc.planner.backends.embedded import shipped_adapter
-    from llmhrc.planner.training import TrainConfig, export_gguf, train_adapter
+    from llmhrc.planner.training import TrainConfig, cpu_has_bf16, export_gguf, train_adapter
 
     train = train or _corpus_dir() / "train.jsonl"
     out = out or _corpus_dir().parent / "planner-lora"
-    if mode not in ("skills", "motions"):
-        raise typer.BadParameter(f"--mode must be skills or motions, not {mode!r}")
+    if mode not in ("goal", "skills", "motions"):
+        raise typer.BadParameter(f"--mode must be goal, skills or motions, not {mode!r}")
     cfg = TrainConfig(mode=mode, shots=shots, similarity=_similarity(similarity), steps=steps, batch=batch, lr=lr,
-                      rank=rank, alpha=2 * rank, seed=seed, threads=threads, bf16=bf16)  # fmt: skip
+                      rank=rank, alpha=2 * rank, seed=seed, threads=threads,
+                      bf16=cpu_has_bf16() if bf16 is None else bf16, resume=resume)  # fmt: skip
     try:
         with _progress() as bar:
             job = bar.add_task("LoRA steps", total=steps)

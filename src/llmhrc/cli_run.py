@@ -14,7 +14,7 @@ from rich.prompt import Prompt
 from rich.table import Table
 
 from llmhrc.cli_options import SEED_MAX, finite
-from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads, provider_backend
+from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Mode, Model, Threads, provider_backend
 
 if TYPE_CHECKING:
     from llmhrc.runtime.events import Event
@@ -27,6 +27,8 @@ STYLE = {
     "step_failed": "red",
     "help_needed": "yellow",
     "question": "yellow",
+    "understood": "bold",
+    "refused": "bold yellow",
     "task_done": "bold green",
     "task_failed": "bold red",
     "taught": "bold cyan",
@@ -199,6 +201,7 @@ def run(
     gguf: Gguf = None,
     lora: Lora = None,
     threads: Threads = 2,
+    mode: Mode = "goal",
 ) -> None:
     """Run COMMAND on the simulated robot: perceive, plan, review, execute, teach where needed.
 
@@ -232,7 +235,7 @@ def run(
         console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None
     try:
-        with backend, Session(cfg, planner=make_planner(backend)) as session:
+        with backend, Session(cfg, planner=make_planner(backend, mode=mode)) as session:
             session.bus.subscribe(print_event)
             state = drive_session(
                 session, command, answer=answer, yes=yes, demonstrator=demonstrator, run_infeasible=run_infeasible

@@ -9,7 +9,9 @@ import numpy as np
 
 from llmhrc.core.errors import UnknownObjectError
 
-SUFFIXES = ("_above", "_inside")
+SUFFIXES = ("_above", "_inside", "_beside")
+# targets that name a place, not an object: the arm folded, a free spot on the table, held out to the person
+PLACES = ("init", "table", "person")
 SEED_MAX = 2**32 - 1  # a scene seed is 0 … 2³²−1 (numpy's seed range); each draws one kitchen
 
 

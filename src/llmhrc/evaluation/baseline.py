@@ -8,15 +8,14 @@ nouns and synonyms; a destination keeps the neighbour's when the command names n
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from llmhrc.core import Scene
-from llmhrc.core.catalog import NOUNS
 from llmhrc.core.jsonsafe import read_jsonl
+from llmhrc.planner.ambiguity import mentioned
 from llmhrc.planner.examples import ExampleBank, Similarity
 from llmhrc.skills.templates import TEMPLATES, SkillCall
 
@@ -48,21 +47,6 @@ class RetrievalBaseline:
         return out
 
 
-def mentioned(command: str, scene: Scene) -> list[str]:
-    """Scene names the command refers to, in the order it says them (longest phrase wins an overlap)."""
-    text = command.lower()
-    phrases = [(n, n) for n in scene.names()]
-    phrases += [(w, o.name) for o in scene.objects if len(scene.of_class(o.cls)) == 1 for w in NOUNS.get(o.cls, ())]
-    hits: list[tuple[int, str]] = []
-    taken: list[tuple[int, int]] = []
-    for phrase, name in sorted(phrases, key=lambda p: len(p[0]), reverse=True):
-        for m in re.finditer(rf"\b{re.escape(phrase)}\b", text):
-            if not any(a < m.end() and m.start() < b for a, b in taken):
-                hits.append((m.start(), name))
-                taken.append((m.start(), m.end()))
-    return [n for _, n in sorted(hits)]
-
-
 def score_baseline(baseline: RetrievalBaseline, heldout: str | Path) -> dict:
     """Exact skill-call match and feasibility of the baseline on each held-out example."""
     import time
@@ -86,7 +70,9 @@ def score_baseline(baseline: RetrievalBaseline, heldout: str | Path) -> dict:
         latency = time.perf_counter() - t0
         try:
             plan = expand(calls, learned if d.get("learned") else (), inst.scene)
-            ok = check(plan, inst.scene, parse_goal(d["goal"]), open_doors=inst.open_doors, learned=learned).feasible
+            start = parse_goal(d.get("start") or [])
+            goal = parse_goal(d["goal"])
+            ok = check(plan, inst.scene, goal, open_doors=inst.open_doors, learned=learned, facts=start).feasible
         except (KeyError, ValueError):
             ok = False
         exact = [str(c) for c in calls] == d["skills"]

@@ -14,17 +14,22 @@ from __future__ import annotations
 import json
 import random
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from llmhrc.core import Scene
-from llmhrc.core.catalog import NOUNS
+from llmhrc.core.catalog import NOUNS, Kind, kind_of_label
+from llmhrc.core.goals import Predicate, final_goal
 from llmhrc.planner.ambiguity import resolve_references
 from llmhrc.planner.feasibility import check
 from llmhrc.planner.schema import plan_to_json
+from llmhrc.planner.search import NoPlanError, search
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills.learned import LearnedSkill
-from llmhrc.skills.templates import SkillCall, clean_targets, expand
+from llmhrc.skills.templates import TEMPLATES, SkillCall, clean_targets, expand
+
+P = Predicate
 
 # phrasing templates per family; {o} object, {d} destination, {a} appliance
 PHRASES: dict[str, tuple[str, ...]] = {
@@ -66,8 +71,69 @@ PHRASES: dict[str, tuple[str, ...]] = {
         "clean the table", "clear the table", "tidy up the table", "put everything on the table into the {d}",
         "clean up the table", "put all the cups and bottles in the {d}",
     ),
+    "pick": (
+        "pick up the {o}", "grab the {o} and hold it", "lift the {o} up", "hold the {o}", "pick the {o} up",
+        "take the {o} in your hand", "lift up the {o} and keep holding it", "grab the {o}", "hold on to the {o}",
+    ),
+    "hand_over": (
+        "hand me the {o}", "give me the {o}", "pass me the {o}", "bring me the {o}", "hand the {o} to me",
+        "can you give me the {o}", "I need the {o}, hand it over", "pass the {o} over to me", "give the {o} to me",
+    ),
+    "take_out": (
+        "take the {o} out of the {s}", "remove the {o} from the {s}", "get the {o} out of the {s}",
+        "take the {o} out", "pull the {o} out of the {s}", "fetch the {o} from the {s}",
+        "take the {o} out of the {s} and put it on the table", "get the {o} back out of the {s}",
+        "empty the {o} out of the {s}",
+    ),
+    "switch_off": (
+        "switch off the {a}", "turn off the {a}", "turn the {a} off", "power off the {a}", "shut off the {a}",
+        "stop the {a}", "switch the {a} off", "power down the {a}", "turn the {a} knob off",
+    ),
+    "put_down": (
+        "put the {o} down on the table", "set the {o} on the table", "place the {o} on the table",
+        "put the {o} back on the table", "leave the {o} on the table", "move the {o} onto the table",
+        "put the {o} down", "set the {o} down on the table", "return the {o} to the table",
+    ),
+    "put_beside": (
+        "put the {o} next to the {d}", "place the {o} beside the {d}", "set the {o} down next to the {d}",
+        "move the {o} beside the {d}", "put the {o} by the {d}", "place the {o} alongside the {d}",
+        "put the {o} on the table next to the {d}", "set the {o} beside the {d}", "move the {o} next to the {d}",
+    ),
+    "put_many": (
+        "put the {o} and the {o2} in the {d}", "place the {o} and the {o2} into the {d}",
+        "put both the {o} and the {o2} in the {d}", "store the {o} and the {o2} in the {d}",
+        "move the {o} and the {o2} into the {d}", "drop the {o} and the {o2} into the {d}",
+    ),
+    # one command, several stages in a fixed order: {o} object, {a} appliance
+    "in_and_close": (
+        "put the {o} in the {a} and close the door", "put the {o} into the {a} and shut it",
+        "put the {o} in the {a} and shut the door", "place the {o} inside the {a} and close it",
+        "put the {o} in the {a}, then close the door", "put the {o} in the {a} and close the {a}",
+    ),
+    "open_and_put": (
+        "open the {a} and put the {o} inside", "open the {a} door and put the {o} in",
+        "open the {a}, then put the {o} in it", "open up the {a} and place the {o} inside",
+        "first open the {a}, then put the {o} into it", "open the {a} and put the {o} in there",
+    ),
+    "out_and_close": (
+        "take the {o} out of the {a} and close the door", "get the {o} out of the {a} and shut it",
+        "remove the {o} from the {a} and close the {a}", "take the {o} out of the {a}, then shut the door",
+        "take out the {o} from the {a} and close it", "pull the {o} out of the {a} and shut the door",
+    ),
 }  # fmt: skip
-JOINERS = ("{a}, then {b}", "{a} and then {b}", "first {a}, then {b}", "{a} and {b}")
+JOINERS = (
+    "{a}, then {b}", "{a} and then {b}", "first {a}, then {b}", "{a} and {b}", "{a}. After that, {b}",
+    "{a}, after that {b}", "{a}; then {b}", "{a}, and afterwards {b}", "{a}. Then {b}",
+)  # fmt: skip
+# the stages each multi-stage family asks for, in order; and the facts its scene starts with
+STAGED = {
+    "in_and_close": (lambda o, a: [[P("inside", (o, a))], [P("door_closed", (a,))]], lambda o, a: []),
+    "open_and_put": (lambda o, a: [[P("door_open", (a,))], [P("inside", (o, a))]], lambda o, a: []),
+    "out_and_close": (
+        lambda o, a: [[P("on_table", (o,))], [P("door_closed", (a,))]],
+        lambda o, a: [P("inside", (o, a))],
+    ),
+}
 POSITIONS = {1: ("left", "leftmost", "first"), 2: ("second",), -1: ("right", "rightmost", "last")}
 HELDOUT_EVERY = 3  # every third phrasing template of a family (and joiner) is held out
 TRAIN_SEEDS = range(1000, 100_000)
@@ -94,6 +160,8 @@ class Example:
     goal: list[str]
     learned: bool = False
     split: str = "train"
+    stages: list[list[str]] = field(default_factory=list)
+    start: list[str] = field(default_factory=list)
 
     def to_json(self, with_plan: bool = True) -> str:
         d = asdict(self)
@@ -130,19 +198,37 @@ def _phrase(family: str, rng: random.Random, heldout: bool) -> tuple[str, str]:
     return f"{family}/{i}", p
 
 
-def _one(
-    family: str, scene: Scene, rng: random.Random, heldout: bool, learned: bool = False
-) -> tuple[str, str, list[SkillCall]] | None:
-    """(template id, command, skill calls) of one family in ``scene``; None when the scene cannot host it."""
+@dataclass(frozen=True)
+class _Part:
+    """One family's command in a scene: its template id and text, skill calls, stages and start facts."""
+
+    tid: str
+    text: str
+    calls: list[SkillCall]
+    stages: list[list[Predicate]]
+    start: list[Predicate] = field(default_factory=list)
+
+
+def _said(text: str, slot: str, name: str, scene: Scene, rng: random.Random) -> str:
+    """``text`` with ``{slot}`` filled by a spoken reference to ``name`` (a label like cup2 drops its "the")."""
+    said = _say(name, scene, rng)
+    if said == name and name[-1].isdigit():
+        text = text.replace(f"the {{{slot}}}", f"{{{slot}}}")
+    return text.replace(f"{{{slot}}}", said)
+
+
+def _one(family: str, scene: Scene, rng: random.Random, heldout: bool, learned: bool = False) -> _Part | None:
+    """One command of ``family`` in ``scene``; None when the scene cannot host it."""
     names = scene.names()
-    graspables = [n for n in names if scene.get(n).cls in ("apple", "cup", "bottle")]
+    cls = {n: scene.get(n).cls for n in names}
+    graspables = [n for n in names if cls[n] in ("apple", "cup", "bottle")]
     if family in ("put", "put_in", "stack"):
         dests = {
-            "put": [n for n in names if scene.get(n).cls == "plate"],
-            "put_in": [n for n in names if scene.get(n).cls in ("bowl", "storage_box")],
-            "stack": [n for n in names if scene.get(n).cls == "cup"],
+            "put": [n for n in names if cls[n] == "plate"],
+            "put_in": [n for n in names if cls[n] in ("bowl", "storage_box")],
+            "stack": [n for n in names if cls[n] == "cup"],
         }[family]
-        objs = [n for n in graspables if family != "stack" or scene.get(n).cls == "cup"]
+        objs = [n for n in graspables if family != "stack" or cls[n] == "cup"]
         pairs = [(o, d) for o in objs for d in dests if o != d]
         if not pairs:
             return None
@@ -156,23 +242,69 @@ def _one(
         if said_d == d:
             text = text.replace("the {d}", "{d}")
         cmd = text.format(o=ref_o or o, d=d) if family == "stack" else text.format(o=said_o, d=said_d)
-        return tid, cmd, [SkillCall("put", (o, d))]
-    if family in ("open", "close", "power_on"):
+        stage = TEMPLATES["put"].goal(o, d) if family != "stack" else (P("stacked", (o, d)),)
+        return _Part(tid, cmd, [SkillCall("put", (o, d))], [list(stage)])
+    if family in ("open", "close", "power_on", "switch_off"):
         # the oven and the cabinet open only with taught skills; their doors start closed
         a = rng.choice(["microwave", "oven", "cabinet"]) if learned and family == "open" else "microwave"
+        if family == "switch_off":
+            a = rng.choice(["microwave", "oven"])
         tid, text = _phrase(family, rng, heldout)
-        return tid, text.format(a=_say(a, scene, rng)), [SkillCall(family, (a,))]
+        start = [P("powered", (a,))] if family == "switch_off" else []
+        stage = list(TEMPLATES[family].goal(a))
+        return _Part(tid, _said(text, "a", a, scene, rng), [SkillCall(family, (a,))], [stage], start)
     if family in ("warm_up", "roast"):
         if "apple" not in names:
             return None
         tid, text = _phrase(family, rng, heldout)
-        return tid, text.format(o=_say("apple", scene, rng)), [SkillCall(family, ("apple",))]
+        stage = list(TEMPLATES[family].goal("apple"))
+        return _Part(tid, text.format(o=_say("apple", scene, rng)), [SkillCall(family, ("apple",))], [stage])
     if family == "clean":
         targets = clean_targets(scene)
         if "storage_box" not in names or not targets:
             return None
         tid, text = _phrase(family, rng, heldout)
-        return tid, text.format(d=_say("storage_box", scene, rng)), [SkillCall("clean_table")]
+        stage = [P("inside", (n, "storage_box")) for n in targets]
+        return _Part(tid, text.format(d=_say("storage_box", scene, rng)), [SkillCall("clean_table")], [stage])
+    unique = [n for n in graspables if len(scene.of_class(cls[n])) == 1 or rng.random() < 0.5]
+    if not unique:
+        return None
+    o = rng.choice(unique)
+    tid, text = _phrase(family, rng, heldout)
+    if family in ("pick", "hand_over"):
+        call = SkillCall(family, (o,))
+        return _Part(tid, _said(text, "o", o, scene, rng), [call], [list(TEMPLATES[family].goal(o))])
+    if family in ("take_out", "put_down"):
+        sources = [n for n in names if cls[n] in ("microwave", "bowl", "storage_box", "plate")]
+        if family == "take_out":
+            sources = [n for n in sources if cls[n] != "plate"]
+        if not sources:
+            return None
+        src = rng.choice(sources)
+        start = [P("on" if cls[src] == "plate" else "inside", (o, src))]
+        if family == "take_out":
+            text = _said(text, "s", src, scene, rng)
+        return _Part(tid, _said(text, "o", o, scene, rng), [SkillCall("put_down", (o,))], [[P("on_table", (o,))]],
+                     start)  # fmt: skip
+    if family == "put_beside":
+        others = [n for n in names if n != o and kind_of_label(n) in (Kind.GRASPABLE, Kind.CONTAINER)]
+        d = rng.choice(others)
+        text = _said(_said(text, "o", o, scene, rng), "d", d, scene, rng)
+        return _Part(tid, text, [SkillCall("put_beside", (o, d))], [[P("beside", (o, d))]])
+    if family == "put_many":
+        dests = [n for n in names if cls[n] in ("bowl", "storage_box")]
+        second = [n for n in graspables if n != o]
+        if not dests or not second:
+            return None
+        o2, d = rng.choice(second), rng.choice(dests)
+        text = _said(_said(_said(text, "o", o, scene, rng), "o2", o2, scene, rng), "d", d, scene, rng)
+        calls = [SkillCall("put", (o, d)), SkillCall("put", (o2, d))]
+        return _Part(tid, text, calls, [[P("inside", (o, d)), P("inside", (o2, d))]])
+    if family in STAGED:
+        a = "microwave"
+        stages_of, start_of = STAGED[family]
+        text = _said(_said(text, "o", o, scene, rng), "a", a, scene, rng)
+        return _Part(tid, text, [], stages_of(o, a), start_of(o, a))
     raise KeyError(family)
 
 
@@ -187,14 +319,28 @@ SCENES_FOR = {
     "warm_up": ("warm_up_apple",),
     "roast": ("roast_apple",),
     "clean": ("clean_table",),
+    "pick": ("put_stack", "warm_up_apple", "clean_table"),
+    "hand_over": ("put_stack", "warm_up_apple", "clean_table"),
+    "take_out": ("warm_up_apple", "clean_table", "put_stack"),
+    "switch_off": ("power_on_microwave",),
+    "put_down": ("put_stack", "warm_up_apple", "clean_table"),
+    "put_beside": ("put_stack", "warm_up_apple", "clean_table"),
+    "put_many": ("clean_table", "put_stack"),
+    "in_and_close": ("warm_up_apple", "put_stack"),
+    "open_and_put": ("warm_up_apple", "put_stack"),
+    "out_and_close": ("warm_up_apple", "put_stack"),
 }
-COMPOSABLE = ("put", "put_in", "stack", "open", "power_on")
+COMPOSABLE = ("put", "put_in", "stack", "open", "power_on", "pick", "hand_over", "put_down", "put_beside")
+HOLDS_AFTER = ("pick", "hand_over")  # a family that leaves the hand full ends a composition
 
 
 def generate(
-    n: int, heldout: bool, seed: int = 0, learned: list[LearnedSkill] | None = None, compose_p: float = 0.2
+    n: int, heldout: bool, seed: int = 0, learned: list[LearnedSkill] | None = None, compose_p: float = 0.35
 ) -> Iterator[Example]:
-    """``n`` feasible examples of the train or the held-out split (phrasings and scenes disjoint)."""
+    """``n`` examples of the train or the held-out split (phrasings and scenes disjoint), each reachable.
+
+    A composition joins 2–4 families' commands (``first …, then …``); its stages are theirs in order.
+    """
     rng = random.Random(seed * 2 + heldout)
     seeds = HELDOUT_SEEDS if heldout else TRAIN_SEEDS
     made = 0
@@ -204,29 +350,52 @@ def generate(
         if tries > 50 * n:
             raise RuntimeError(f"could only make {made} of {n} feasible examples")
         family = rng.choice(list(SCENES_FOR))
-        composed = family in COMPOSABLE and rng.random() < compose_p
+        composed = family in COMPOSABLE and family not in HOLDS_AFTER and rng.random() < compose_p
         task = rng.choice(SCENES_FOR[family])
         scene_seed = rng.choice(seeds)
         inst = instance(task, scene_seed)
         first = _one(family, inst.scene, rng, heldout, bool(learned))
         if first is None:
             continue
-        tid, cmd, calls = first
+        parts = [first]
         if composed:
-            second_family = rng.choice([f for f in COMPOSABLE if f != family and task in SCENES_FOR[f]] or [family])
-            second = _one(second_family, inst.scene, rng, heldout, bool(learned))
-            if second is None or second[2] == calls:
+            k = rng.choice((2, 2, 2, 3, 3, 4))
+            while len(parts) < k:
+                options = [f for f in COMPOSABLE if task in SCENES_FOR[f] and f != parts[-1].tid.split("/")[0]]
+                part = _one(rng.choice(options or [family]), inst.scene, rng, heldout, bool(learned))
+                if part is None or part.stages in [q.stages for q in parts]:
+                    break
+                parts.append(part)
+                if part.tid.split("/")[0] in HOLDS_AFTER:
+                    break
+            if len(parts) < 2:
                 continue
+        start = [f for q in parts for f in q.start]
+        stages = tuple(tuple(st) for q in parts for st in q.stages)
+        cmd, tid = parts[0].text, parts[0].tid
+        for q in parts[1:]:
             joins = [(i, j) for i, j in enumerate(JOINERS) if (i % HELDOUT_EVERY == HELDOUT_EVERY - 1) == heldout]
             ji, joiner = rng.choice(joins)
-            cmd = joiner.format(a=cmd, b=second[1])
-            tid = f"{tid}+{second[0]}+join/{ji}"
-            calls = calls + second[2]
-        plan = expand(calls, learned or (), inst.scene)
-        uses_learned = any(c.name == "dmp_publish" for c in plan.calls())
-        v = check(plan, inst.scene, open_doors=inst.open_doors, learned=learned or ())
-        if not v.feasible:
+            cmd = joiner.format(a=cmd, b=q.text)
+            tid = f"{tid}+{q.tid}+join/{ji}"
+        try:
+            found = search(stages, inst.scene, learned=learned or (), open_doors=inst.open_doors, facts=start)
+        except NoPlanError:
             continue
+        if found.teach or not found.calls:
+            continue
+        calls = [c for q in parts for c in q.calls]
+        if start or not all(q.calls for q in parts):
+            calls = list(found.calls)
+        try:
+            plan = expand(calls, learned or (), inst.scene) if calls else found.plan
+        except (KeyError, ValueError):
+            continue
+        goal = final_goal(stages)
+        v = check(plan, inst.scene, goal, open_doors=inst.open_doors, learned=learned or (), facts=start)
+        if not v.feasible:
+            calls, plan = list(found.calls), found.plan
+        uses_learned = any(c.name == "dmp_publish" for c in plan.calls())
         resolved, question = resolve_references(cmd, inst.scene)
         if question is not None:
             continue
@@ -240,19 +409,21 @@ def generate(
             template=tid,
             skills=[str(c) for c in calls],
             plan=plan_to_json(plan),
-            goal=[str(p) for p in plan.goal],
+            goal=[str(p) for p in goal],
             learned=uses_learned,
             split="heldout" if heldout else "train",
+            stages=[[str(p) for p in st] for st in stages],
+            start=[str(p) for p in start],
         )
 
 
-def write(path: Path, examples: Iterator[Example], with_plan: bool = True) -> int:
+def write(path: Path, examples: Iterator[Any], with_plan: bool = True) -> int:
     """Write examples as JSON lines (also readable by ``plan-eval``: command, seed, goal, task)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     count = 0
     with path.open("w") as f:
         for e in examples:
-            f.write(e.to_json(with_plan) + "\n")
+            f.write((e.to_json(with_plan) if isinstance(e, Example) else e.to_json()) + "\n")
             count += 1
     return count
 

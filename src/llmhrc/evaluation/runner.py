@@ -69,6 +69,8 @@ class EvalConfig:
         trial_timeout_s: wall-clock limit per trial.
         ray: a Ray address (``auto``, ``ray://host:10001``) or ``local`` (start Ray here); None: processes.
         settings: shared trial settings (detector, planner); ``llm`` and ``library`` are filled in.
+        commands: a person's own commands (``evaluation.planning.CommandCase``) run instead of the
+            tasks, each on ``trials`` seeds from its own.
     """
 
     tasks: tuple[str, ...] = ()
@@ -80,6 +82,7 @@ class EvalConfig:
     trial_timeout_s: float = DEFAULT_TIMEOUT_S
     ray: str | None = None
     settings: TrialSettings = field(default_factory=TrialSettings)
+    commands: tuple[Any, ...] = ()
 
 
 @dataclass
@@ -106,6 +109,21 @@ def trial_specs(config: EvalConfig, settings: TrialSettings) -> list[TrialSpec]:
     """Every trial of ``config``: Table I's (HRC tasks with the taught skills), then Table II's without."""
     from llmhrc.robot.sim.tasks import TASKS
 
+    if config.commands:
+        return [
+            TrialSpec(
+                c.task,
+                c.seed + k,
+                c.learned,
+                settings,
+                c.command,
+                tuple(map(str, c.goal or ())),
+                tuple(map(str, c.start)),
+                c.label,
+            )
+            for c in config.commands
+            for k in range(config.trials)
+        ]
     ids = task_ids(config)
     seeds = range(config.first_seed, config.first_seed + config.trials)
     specs = [TrialSpec(t, s, TASKS[t].needs_hrc, settings) for t in ids for s in seeds]
@@ -202,7 +220,9 @@ def evaluate(
     """
     say = say or (lambda _m: None)
     t0 = time.perf_counter()
-    ids = task_ids(config)
+    # a person's commands need the taught skills of the tasks whose scenes they use with them
+    learned_tasks = tuple(dict.fromkeys(c.task for c in config.commands if c.learned))
+    ids = learned_tasks if config.commands else task_ids(config)
     meta: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="llmhrc-eval-") as tmp:
         library: Path | None = None
@@ -243,7 +263,7 @@ def evaluate(
             "planner LLM": name,
             "planner": f"{settings.mode} mode, {settings.shots} shot(s)",
             "detector": settings.detector,
-            "tasks": ", ".join(ids),
+            "tasks": f"{len(config.commands)} commands of a command set" if config.commands else ", ".join(ids),
             "trials per task": config.trials,
             "Table II trials without HRC": config.without_hrc_trials,
             "seeds": f"{config.first_seed}…{config.first_seed + config.trials - 1} "

@@ -123,16 +123,25 @@ class TrialSettings:
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """One trial: ``task`` on scene ``seed``, with the taught skills (``hrc``) or the basic library only."""
+    """One trial: ``task`` on scene ``seed``, with the taught skills (``hrc``) or the basic library only.
+
+    A person's own command (``llmhrc eval --commands``) gives ``command``, its reference ``goal`` (predicates,
+    in the simulator's names; empty: the task's), facts the simulator sets up first (``start``), and a
+    ``label`` the report groups it by (default: the task).
+    """
 
     task: str
     seed: int
     hrc: bool = False
     settings: TrialSettings = field(default_factory=TrialSettings)
+    command: str = ""
+    goal: tuple[str, ...] = ()
+    start: tuple[str, ...] = ()
+    label: str = ""
 
     @property
     def key(self) -> str:
-        return f"{self.task}{' (HRC)' if self.hrc else ''} seed {self.seed}"
+        return f"{self.label or self.task}{' (HRC)' if self.hrc else ''} seed {self.seed}"
 
 
 @dataclass
@@ -375,7 +384,7 @@ def _perceiver(settings: TrialSettings) -> Any:
 def run_trial(spec: TrialSpec) -> TrialRecord:
     """Run one trial (see the module docstring); never raises."""
     t0 = time.perf_counter()
-    rec = TrialRecord(spec.task, spec.seed, spec.hrc, spec.settings.detector, worker=os.getpid())
+    rec = TrialRecord(spec.label or spec.task, spec.seed, spec.hrc, spec.settings.detector, worker=os.getpid())
     try:
         _run(spec, rec)
     except Exception as e:
@@ -387,11 +396,13 @@ def run_trial(spec: TrialSpec) -> TrialRecord:
 
 
 def _run(spec: TrialSpec, rec: TrialRecord) -> None:
+    from llmhrc.core.goals import parse_goal
     from llmhrc.planner.ambiguity import Clarification
     from llmhrc.planner.feasibility import check
+    from llmhrc.planner.understanding import Refusal
     from llmhrc.planner.validate import PlanRejectedError
     from llmhrc.robot.sim.robot import SimConfig, SimHSR
-    from llmhrc.robot.sim.tasks import TASKS, goal_holds
+    from llmhrc.robot.sim.tasks import TASKS, appliance_facts, goal_holds, set_start
     from llmhrc.robot.sim.truth import true_scene
     from llmhrc.runtime.executor import Executor
 
@@ -402,14 +413,18 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
     skills = _taught(settings.library) if spec.hrc else {}
     planner = _planner(settings, spec.hrc)
     perceiver = _perceiver(settings)
+    command = spec.command or task.command
     with SimHSR(task.scene_spec(spec.seed), SimConfig()) as robot:
+        set_start(robot.world, parse_goal(list(spec.start)))
+        facts = appliance_facts(robot.world)
         t = time.perf_counter()
         scene = perceiver.scene(robot)
         rec.perceive_s = round(time.perf_counter() - t, 3)
         truth = true_scene(robot.world)
         match = match_labels(scene, truth)
         known, to_world = relabel_truth(truth, match, scene)
-        goal = task.goal(known)
+        to_label = {v: k for k, v in to_world.items()}
+        goal = translate_goal(parse_goal(list(spec.goal)), to_label) if spec.goal else task.goal(known)
         rec.goal = format_goal(goal)
         missed = [n for n in needed_objects(goal, known) if n not in scene]
         rec.missed = ", ".join(missed)
@@ -419,7 +434,7 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
         # plan: executability
         t = time.perf_counter()
         try:
-            out = planner.plan(task.command, scene, goal=goal, open_doors=open_doors)
+            out = planner.plan(command, scene, goal=goal, open_doors=open_doors, facts=facts)
         except UnknownObjectError as e:
             rec.plan_s = round(time.perf_counter() - t, 3)
             _fail(rec, TrialFailure.PERCEPTION_MISS, str(e))
@@ -430,6 +445,9 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
             _fail_plan(rec, missed, str(e))
             return
         rec.plan_s = round(time.perf_counter() - t, 3)
+        if isinstance(out, Refusal):
+            _fail_plan(rec, missed, f"the planner refused: {out.message()}")
+            return
         if isinstance(out, Clarification):
             why = f"the planner asked {out.question!r} ({', '.join(out.choices)}) instead of planning"
             _fail_plan(rec, missed, why)
@@ -441,7 +459,7 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
 
         # feasibility on the true scene, in the planner's labels
         learned = [s.to_learned() for s in skills.values()]
-        verdict = check(plan, known, goal, open_doors=open_doors, learned=learned)
+        verdict = check(plan, known, goal, open_doors=open_doors, learned=learned, facts=facts)
         rec.feasible = verdict.feasible
         uses_phantom = [n for n in plan_objects(plan) if n in match.phantoms]
 

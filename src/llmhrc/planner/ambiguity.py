@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
 from llmhrc.core import Scene
 from llmhrc.core.catalog import NOUNS
@@ -24,11 +25,16 @@ MIDDLE = {"middle", "center", "centre"}
 
 @dataclass(frozen=True)
 class Clarification:
-    """The question to put to the user, with the labels they may choose from."""
+    """The question to put to the user, with the labels they may choose from.
+
+    ``cls`` is the ambiguous class, or ``confirm`` for "Did you mean: …?" about ``understood``
+    (the goal the command was understood as; yes / no).
+    """
 
     question: str
     choices: tuple[str, ...]
     cls: str
+    understood: Any = None
 
 
 def _index(word: str, n: int) -> int | None:
@@ -115,3 +121,18 @@ def missing_objects(command: str, scene: Scene, known_classes: list[str]) -> lis
         if said and counts.get(cls, 0) == 0 and cls not in out:
             out.append(cls)
     return out
+
+
+def mentioned(command: str, scene: Scene) -> list[str]:
+    """Scene names the command refers to, in the order it says them (longest phrase wins an overlap)."""
+    text = command.lower()
+    phrases = [(n, n) for n in scene.names()]
+    phrases += [(w, o.name) for o in scene.objects if len(scene.of_class(o.cls)) == 1 for w in NOUNS.get(o.cls, ())]
+    hits: list[tuple[int, str]] = []
+    taken: list[tuple[int, int]] = []
+    for phrase, name in sorted(phrases, key=lambda p: len(p[0]), reverse=True):
+        for m in re.finditer(rf"\b{re.escape(phrase)}\b", text):
+            if not any(a < m.end() and m.start() < b for a, b in taken):
+                hits.append((m.start(), name))
+                taken.append((m.start(), m.end()))
+    return [n for _, n in sorted(hits)]

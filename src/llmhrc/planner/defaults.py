@@ -1,10 +1,11 @@
 """The planner as llmhrc sets it up by default, with each part measured on the held-out split.
 
-Skill mode (the model picks sub-task templates). With the embedded model serving the
-shipped LoRA adapter: zero-shot prompts — the adapter was trained on them, and retrieved
-examples only distract it (99% vs 91% feasible). With any other model (your own GGUF, a
-remote provider): the three nearest training commands by MiniLM as solved examples
-(90% vs 16% zero-shot for the plain SmolLM2). See ``bench/results/planner_adaptation.json``.
+Goal mode: the model translates the command into the understood goal (or a refusal) and a
+search finds the plan (``bench/results/planner_goal.json``). With the embedded model serving
+the shipped LoRA adapter: zero-shot prompts — the adapter was trained on them. With any other
+model (your own GGUF, a remote provider): the three nearest training commands by MiniLM as
+solved examples (the earlier skill mode measured 90% vs 16% zero-shot for the plain SmolLM2,
+``bench/results/planner_adaptation.json``).
 """
 
 from __future__ import annotations
@@ -13,10 +14,11 @@ from pathlib import Path
 
 from llmhrc.planner.backends.base import LLMBackend
 from llmhrc.planner.examples import Similarity, retrieval_examples
-from llmhrc.planner.planner import Planner
+from llmhrc.planner.planner import MODES, Planner
 from llmhrc.skills.learned import LearnedSkill
 
-DEFAULT_MODE = "skills"
+DEFAULT_MODE = "goal"
+ADAPTER_MODE = "goal"  # what the shipped adapter was trained for (bench/results/planner_lora_train.json)
 SHOTS_WITHOUT_ADAPTER = 3
 
 
@@ -27,9 +29,9 @@ def serves_shipped_adapter(backend: LLMBackend) -> bool:
     return isinstance(backend, EmbeddedBackend) and backend.server.lora == shipped_adapter()
 
 
-def default_shots(backend: LLMBackend) -> int:
-    """0 for the adapted embedded model, else ``SHOTS_WITHOUT_ADAPTER``."""
-    return 0 if serves_shipped_adapter(backend) else SHOTS_WITHOUT_ADAPTER
+def default_shots(backend: LLMBackend, mode: str = DEFAULT_MODE) -> int:
+    """0 for the adapted embedded model in the mode it was trained for (goal), else ``SHOTS_WITHOUT_ADAPTER``."""
+    return 0 if serves_shipped_adapter(backend) and mode == ADAPTER_MODE else SHOTS_WITHOUT_ADAPTER
 
 
 def make_planner(
@@ -43,9 +45,9 @@ def make_planner(
     max_tokens: int | None = None,
 ) -> Planner:
     """A planner on ``backend`` with the measured defaults; ``shots=None`` picks them per backend."""
-    if mode not in ("skills", "motions"):
-        raise ValueError(f"planner mode must be 'skills' or 'motions', not {mode!r}")
-    n = default_shots(backend) if shots is None else shots
+    if mode not in MODES:
+        raise ValueError(f"planner mode must be one of {', '.join(MODES)}, not {mode!r}")
+    n = default_shots(backend, mode) if shots is None else shots
     return Planner(
         backend,
         list(learned or []),

@@ -56,13 +56,14 @@ class ExampleBank:
     learned: list[bool] | None = None  # the example planned with the paper's taught skills
     origins: list[tuple[str, int]] | None = None  # (task, seed) of each example's scene
     similarity: Similarity = "minilm"
+    goals: list[str] | None = None  # goal mode's answer of each example (its stages, or its refusal)
     _matrix: np.ndarray = field(init=False, repr=False)
 
     @staticmethod
     def from_file(path: str | Path, similarity: Similarity = "minilm") -> ExampleBank:
         """Read a corpus JSON-lines file (``llmhrc planner corpus`` writes them)."""
-        cmds, skills, learned, origins = read_examples(path)
-        return ExampleBank(cmds, skills, learned, origins, similarity)
+        cmds, skills, learned, origins, goals = read_examples(path)
+        return ExampleBank(cmds, skills, learned, origins, similarity, goals)
 
     def __post_init__(self) -> None:
         if self.similarity not in SIMILARITIES:
@@ -110,7 +111,10 @@ class ExampleBank:
         from llmhrc.skills.templates import expand
 
         out = []
-        for i in self.nearest(command, k):
+        ranked = self.nearest(command, len(self.commands))
+        if mode == "goal":
+            return [(self.commands[i], self.goals[i]) for i in ranked[:k]] if self.goals else []
+        for i in [i for i in ranked if self.skills[i]][:k]:
             if mode == "skills":
                 answer = skills_to_json(self.skills[i])
             else:
@@ -144,12 +148,13 @@ def _cached_embeddings(commands: list[str]) -> np.ndarray:
 
 def read_examples(
     path: str | Path,
-) -> tuple[list[str], list[list[SkillCall]], list[bool], list[tuple[str, int]]]:
-    """Commands, skill calls, taught-skill flags and scene origins of a corpus file, or a ValueError."""
+) -> tuple[list[str], list[list[SkillCall]], list[bool], list[tuple[str, int]], list[str]]:
+    """Commands, skill calls, taught-skill flags, scene origins and goal-mode answers of a corpus file,
+    or a ValueError. A refusal row has no skill calls."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no example file at {path}; make one with `llmhrc planner corpus`")
-    cmds, skills, learned, origins = [], [], [], []
+    cmds, skills, learned, origins, goals = [], [], [], [], []
     for n, d in read_jsonl(path, what="the example file"):
         try:
             if not isinstance(d["resolved"], str) or not isinstance(d["skills"], list):
@@ -158,9 +163,21 @@ def read_examples(
             skills.append([parse_skill_call(s) for s in d["skills"]])
             learned.append(bool(d.get("learned")))
             origins.append((str(d["task"]), int(d["seed"])))
+            goals.append(goal_answer(d))
         except (ValueError, KeyError, TypeError, OverflowError) as e:
             raise ValueError(f"{path}:{n} is not a corpus example ({e}); regenerate it") from None
-    return cmds, skills, learned, origins
+    return cmds, skills, learned, origins, goals
+
+
+def goal_answer(row: dict) -> str:
+    """Goal mode's answer for a corpus row: ``{"goal": stages}`` or ``{"refuse": kind, "about": …}``."""
+    if row.get("refusal"):
+        r = row["refusal"]
+        return json.dumps({"refuse": str(r["kind"]), "about": str(r.get("about", ""))}, separators=(",", ":"))
+    stages = row.get("stages") or [row.get("goal", [])]
+    if not isinstance(stages, list):
+        raise TypeError("'stages' must be a list of lists of facts")
+    return json.dumps({"goal": stages}, separators=(",", ":"))
 
 
 def retrieval_examples(

@@ -18,21 +18,34 @@ from dataclasses import dataclass, field
 
 from llmhrc.core import MotionCall, Plan, Scene, SubTask, UnknownObjectError
 from llmhrc.core.catalog import object_classes
-from llmhrc.core.goals import Goal
+from llmhrc.core.goals import Goal, Predicate
+from llmhrc.core.jsonsafe import loads
 from llmhrc.core.text import command_text
 from llmhrc.planner.ambiguity import Clarification, missing_objects, resolve_references
 from llmhrc.planner.backends.base import LLMBackend, Message
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
+from llmhrc.planner.confirm import confirmation, doubt
 from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
+from llmhrc.planner.search import NoPlanError, search
 from llmhrc.planner.skill_mode import skill_prompt, skill_schema, skills_from_json, skills_to_json
+from llmhrc.planner.understanding import (
+    MAX_STAGES,
+    Refusal,
+    Understood,
+    capabilities,
+    read_understanding,
+    understanding_prompt,
+    understanding_schema,
+)
 from llmhrc.planner.validate import PlanRejectedError, validate
 from llmhrc.skills import LearnedSkill, library_with
 from llmhrc.skills.naming import match_skill, skill_key
 from llmhrc.skills.templates import SkillCall, by_name_only, expand
 
 MAX_ANSWER_CHARS = 4000  # of a rejected answer, shown back to the model
+MODES = ("goal", "skills", "motions")
 
 
 @dataclass(frozen=True)
@@ -48,6 +61,9 @@ class PlanResult:
         answers: the model's raw answers, in order.
         problems: what was wrong with the first answer when a repair was needed.
         notes: adjustments made to the answer (e.g. a skill name snapped to the library's).
+        understood: the goal the command was understood as (goal mode), shown before the plan.
+        teach: (sub-task index, why) of each step a person must teach first (goal mode).
+        search_s: wall time of the plan search (goal mode).
     """
 
     command: str
@@ -58,6 +74,9 @@ class PlanResult:
     answers: tuple[str, ...]
     problems: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
+    understood: Understood | None = None
+    teach: tuple[tuple[int, str], ...] = ()
+    search_s: float = 0.0
 
 
 def format_instructions() -> str:
@@ -66,8 +85,9 @@ def format_instructions() -> str:
     return (
         'Answer with JSON only: {"subtasks": [{"description": ..., "calls": [{"function": ..., <arguments>}]}]}. '
         "A short-horizon task is one sub-task whose description is the task; a long-horizon task is several "
-        "sub-tasks in order, each with its own motion functions. The example above as JSON:\n"
-        + json.dumps(plan_to_json(example), separators=(",", ":"))
+        "sub-tasks in order, each with its own motion functions. Also state what the plan leaves true, as "
+        '"goal": stages of facts, e.g. [["on(apple, plate)"]]; the plan is checked against it. '
+        "The example above as JSON:\n" + json.dumps(plan_to_json(example), separators=(",", ":"))
     )
 
 
@@ -82,8 +102,12 @@ class Planner:
             answer always fits; a longer one is cut (``finish_reason=length``) and rejected.
         repair: allow one repair round.
         max_subtasks, max_calls: the schema's bounds (sub-tasks per plan, calls per sub-task).
-        mode: ``motions`` — the model writes motion calls (the paper's way); ``skills`` — it
-            picks sub-task templates that code expands (``planner.skill_mode``).
+        mode: ``goal`` — the model translates the command into the understood goal (or a refusal)
+            and a search finds the plan (``planner.understanding``, ``planner.search``); ``motions`` —
+            the model writes motion calls (the paper's way); ``skills`` — it picks sub-task
+            templates that code expands (``planner.skill_mode``).
+        confirm: in goal mode, ask the person to confirm an understood goal that reads far from the
+            command (``planner.confirm``).
         examples: solved examples for a command — (command, answer) pairs shown to the
             model as earlier turns (retrieval-augmented few-shot); None for zero-shot.
     """
@@ -96,15 +120,18 @@ class Planner:
     max_calls: int = 9
     mode: str = "motions"
     examples: Callable[[str], list[tuple[str, str]]] | None = None
+    confirm: bool = True
 
     def __post_init__(self) -> None:
-        if self.mode not in ("motions", "skills"):
-            raise ValueError(f"planner mode must be 'motions' or 'skills', not {self.mode!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"planner mode must be one of {', '.join(MODES)}, not {self.mode!r}")
 
     def token_budget(self) -> int:
         """Tokens the longest answer the schema allows takes, pretty-printed (~28 per call or skill)."""
         if self.max_tokens:
             return self.max_tokens
+        if self.mode == "goal":
+            return 24 + MAX_STAGES * 6 * 12  # ~12 tokens a fact; six facts per stage fit
         if self.mode == "skills":
             return 16 + self.max_subtasks * 40
         return 16 + self.max_subtasks * (48 + self.max_calls * 28)
@@ -113,6 +140,9 @@ class Planner:
         shots: list[Message] = []
         for cmd, answer in self.examples(command) if self.examples else ():
             shots += [{"role": "user", "content": cmd}, {"role": "assistant", "content": answer}]
+        if self.mode == "goal":
+            system = understanding_prompt(scene, self.learned)
+            return [{"role": "system", "content": system}, *shots, {"role": "user", "content": command}]
         if self.mode == "skills":
             # a skill only callable by name comes with a solved example of its own (its description)
             # when the command says its action ("wipe" for wipe_plate); shown always, it lures the
@@ -134,6 +164,15 @@ class Planner:
         ]
 
     def schema(self, scene: Scene) -> dict:
+        if self.mode == "goal":
+            return understanding_schema(scene)
+        if self.mode == "motions":  # the plan, and the goal it reaches (checked against it)
+            out = plan_schema(
+                scene.names(), library_with(self.learned), [s.name for s in self.learned], self.max_subtasks,
+                self.max_calls,
+            )  # fmt: skip
+            out["properties"]["goal"] = understanding_schema(scene)["anyOf"][0]["properties"]["goal"]
+            return out
         if self.mode == "skills":
             return skill_schema(scene.names(), self.max_subtasks, [s.name for s in by_name_only(self.learned)])
         return plan_schema(
@@ -141,12 +180,24 @@ class Planner:
         )
 
     def plan(
-        self, command: str, scene: Scene, goal: Goal = (), open_doors: Iterable[str] = ()
-    ) -> PlanResult | Clarification:
-        """Plan ``command`` in ``scene``; a ``Clarification`` when it names an ambiguous object.
+        self,
+        command: str,
+        scene: Scene,
+        goal: Goal = (),
+        open_doors: Iterable[str] = (),
+        facts: Iterable[Predicate] = (),
+        understood: Understood | None = None,
+    ) -> PlanResult | Clarification | Refusal:
+        """Plan ``command`` in ``scene``; a ``Clarification`` when it names an ambiguous object (or, in
+        goal mode, when the understood goal needs confirming); a ``Refusal`` (goal mode) when it is not
+        something this robot can be asked to do here.
+
+        ``facts`` are known about the start besides what ``scene`` shows (``powered(oven)``);
+        ``understood`` skips the translation (a goal the person confirmed).
 
         Raises:
-            UnknownObjectError: the command names an object class the scene does not hold.
+            UnknownObjectError: the command names an object class the scene does not hold (not in goal mode:
+                there it is a ``no_object`` refusal).
             CommandError: the command is empty, too long or not plain text.
             PlanRejectedError: the answer is invalid after the repair round.
             LLMError: the model could not be asked.
@@ -154,6 +205,8 @@ class Planner:
         command = command_text(command)
         missing = missing_objects(command, scene, object_classes())
         if missing:
+            if self.mode == "goal":
+                return Refusal("no_object", missing[0], command, capabilities(scene, self.learned))
             raise UnknownObjectError(
                 missing[0], scene.names(), f"perception sees no {missing[0]}: rescan, or rephrase with these objects"
             )
@@ -161,6 +214,8 @@ class Planner:
         if question is not None:
             return question
         t0 = time.perf_counter()
+        if self.mode == "goal":
+            return self._plan_goal(resolved, scene, open_doors, facts, understood, t0)
         messages = self.messages(resolved, scene)
         schema = self.schema(scene)
         answers: list[str] = []
@@ -169,9 +224,13 @@ class Planner:
             c = self.backend.complete(messages, schema, self.token_budget())
             answers.append(c.text)
             plan, problems, notes = self.read_answer(c.text, c.finish_reason, resolved, scene)
+            stated = self._stated_goal(c.text, scene, problems) if plan is not None and not problems else None
             if plan is not None and not problems:
-                plan = Plan(plan.subtasks, tuple(goal))
-                verdict = check(plan, scene, open_doors=open_doors, learned=self.learned)
+                plan = Plan(plan.subtasks, stated.goal if stated else tuple(goal))
+                verdict = check(plan, scene, open_doors=open_doors, learned=self.learned, facts=facts)
+                if stated is not None and not verdict.feasible:
+                    problems = [f"the plan does not reach the goal it states: {verdict.reason}"]
+            if plan is not None and not problems:
                 return PlanResult(
                     resolved,
                     plan,
@@ -181,6 +240,7 @@ class Planner:
                     tuple(answers),
                     tuple(first_problems),
                     tuple(notes),
+                    stated,
                 )
             if attempt == 1:
                 first_problems = problems
@@ -192,6 +252,91 @@ class Planner:
                 {"role": "user", "content": repair_request(problems)},
             ]
         raise AssertionError("unreachable")
+
+    def _stated_goal(self, text: str, scene: Scene, problems: list[str]) -> Understood | None:
+        """The goal a motions-mode answer states beside its plan (``"goal": [[facts], …]``), if it states one."""
+        if self.mode != "motions":
+            return None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError:
+            return None  # the paper's code style states no goal
+        if not isinstance(data, dict) or "goal" not in data:
+            return None
+        try:
+            got = read_understanding({"goal": data["goal"]}, scene)
+        except PlanParseError as e:
+            problems.append(f"the stated goal: {e}")
+            return None
+        return got if isinstance(got, Understood) else None
+
+    def _plan_goal(
+        self,
+        command: str,
+        scene: Scene,
+        open_doors: Iterable[str],
+        facts: Iterable[Predicate],
+        understood: Understood | None,
+        t0: float,
+    ) -> PlanResult | Clarification | Refusal:
+        """Goal mode: translate (one repair round), refuse or confirm, then search for the plan."""
+        answers: list[str] = []
+        first_problems: list[str] = []
+        attempts = 0
+        if understood is None:
+            messages = self.messages(command, scene)
+            schema = self.schema(scene)
+            for attempt in (1, 2):
+                attempts = attempt
+                c = self.backend.complete(messages, schema, self.token_budget())
+                answers.append(c.text)
+                try:
+                    if c.finish_reason == "length":
+                        raise PlanParseError(f"the answer was cut off at {self.token_budget()} tokens: be shorter")
+                    understood_or = read_understanding(loads(c.text, what="the answer"), scene, command)
+                    break
+                except (PlanParseError, ValueError) as e:
+                    problems = [str(e)]
+                if attempt == 1:
+                    first_problems = problems
+                if attempt == 2 or not self.repair:
+                    raise PlanRejectedError(problems, c.text)
+                messages = [
+                    *messages,
+                    {"role": "assistant", "content": c.text[:MAX_ANSWER_CHARS]},
+                    {"role": "user", "content": understanding_repair(problems)},
+                ]
+            if isinstance(understood_or, Refusal):
+                return Refusal(understood_or.kind, understood_or.about, command, capabilities(scene, self.learned))
+            understood = understood_or
+            if self.confirm:
+                why = doubt(command, understood, scene)
+                if why is not None:
+                    return confirmation(understood, why)
+        try:
+            words = set(re.findall(r"[a-z]+", command.lower()))
+            said = [k.name for k in by_name_only(self.learned) if skill_key(k.name)[0] in words]
+            found = search(
+                understood.stages, scene, learned=self.learned, open_doors=open_doors, facts=facts, by_name=said
+            )
+        except NoPlanError as e:
+            return Refusal("unreachable", str(e), command, capabilities(scene, self.learned))
+        if not found.calls:
+            return Refusal("already_done", understood.words(), command)
+        verdict = check(found.plan, scene, open_doors=open_doors, learned=self.learned, facts=facts)
+        return PlanResult(
+            command,
+            found.plan,
+            verdict,
+            max(attempts, 1),
+            time.perf_counter() - t0,
+            tuple(answers),
+            tuple(first_problems),
+            (),
+            understood,
+            found.teach,
+            found.seconds,
+        )
 
     def read_answer(
         self, text: str, finish_reason: str, command: str, scene: Scene
@@ -242,6 +387,14 @@ class Planner:
                 calls.append(c)
             subtasks.append(SubTask(st.description, tuple(calls)))
         return Plan(tuple(subtasks), plan.goal), notes
+
+
+def understanding_repair(problems: list[str]) -> str:
+    listed = "\n".join(f"- {p}" for p in problems)
+    return (
+        f"Your answer was rejected:\n{listed}\n"
+        'Answer again with JSON only: {"goal": [[facts], ...]} using only this scene\'s objects, or a refusal.'
+    )
 
 
 def repair_request(problems: list[str]) -> str:

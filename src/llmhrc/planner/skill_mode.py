@@ -17,7 +17,13 @@ from llmhrc.planner.code import PlanParseError
 from llmhrc.skills.learned import LearnedSkill
 from llmhrc.skills.templates import TEMPLATES, SkillCall, arguments_for, by_name_only
 
-ARG_NAMES = {"graspable": "object", "destination": "destination", "appliance": "appliance", "skill": "name"}
+ARG_NAMES = {
+    "graspable": "object",
+    "destination": "destination",
+    "appliance": "appliance",
+    "skill": "name",
+    "graspable_or_container": "other",
+}
 
 
 def skill_schema(names: Iterable[str], max_skills: int = 6, skills: Iterable[str] = ()) -> dict[str, Any]:

@@ -39,16 +39,17 @@ class TrainConfig:
     """What to train and how long.
 
     Attributes:
-        mode: the planner mode the adapter is for (``skills`` or ``motions``).
+        mode: the planner mode the adapter is for (``goal``, ``skills`` or ``motions``).
         shots: nearest training examples shown in each prompt (0: zero-shot prompts).
         similarity: how those examples are ranked (``trigram`` or ``minilm``).
         steps, batch, lr: optimisation (AdamW, linear decay, loss on answer tokens only).
         rank, alpha: LoRA rank and scale on every attention and MLP projection.
         threads: CPU threads for torch.
         bf16: bfloat16 autocast (faster only on CPUs with bf16 instructions).
+        resume: start from the adapter a previous run left in the working folder (more steps, same LoRA shape).
     """
 
-    mode: str = "skills"
+    mode: str = "goal"
     shots: int = 0  # the shipped adapter: zero-shot prompts (99% held-out feasible vs 91% with 3 shots)
     similarity: str = "trigram"
     steps: int = 120
@@ -59,6 +60,16 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     bf16: bool = False
+    resume: bool = False  # go on from the adapter already in the working folder
+
+
+def cpu_has_bf16(cpuinfo: Path = Path("/proc/cpuinfo")) -> bool:
+    """Whether this CPU computes bfloat16 natively (AMX or AVX512-BF16); without, autocast emulates it slowly."""
+    try:
+        flags = set(cpuinfo.read_text().split())
+    except OSError:
+        return False
+    return bool(flags & {"avx512_bf16", "amx_bf16"})
 
 
 def _need_extra() -> None:
@@ -89,6 +100,8 @@ def conversations(train_file: Path, cfg: TrainConfig) -> list[tuple[list[dict], 
     from llmhrc.skills.learned import library_with
     from llmhrc.skills.templates import expand
 
+    if cfg.mode == "goal":
+        return goal_conversations(train_file)
     bank = ExampleBank.from_file(train_file, cfg.similarity)  # type: ignore[arg-type]
     out = []
     for i, command in enumerate(bank.commands):
@@ -106,6 +119,31 @@ def conversations(train_file: Path, cfg: TrainConfig) -> list[tuple[list[dict], 
         else:
             answer = plan_to_json(expand(bank.skills[i], learned, scene), library_with(learned))
         out.append((planner.messages(command, scene), json.dumps(answer, separators=(",", ":"))))
+    return out
+
+
+def goal_conversations(train_file: Path) -> list[tuple[list[dict], str]]:
+    """Goal mode: (messages, answer) for every in-domain row (its stages) and refusal row (its refusal)."""
+    from llmhrc.core.goals import parse_stages
+    from llmhrc.core.jsonsafe import read_jsonl
+    from llmhrc.evaluation.planning import paper_skills
+    from llmhrc.planner.planner import Planner
+    from llmhrc.planner.understanding import Refusal, Understood, answer_text
+    from llmhrc.robot.sim.tasks import instance
+
+    out = []
+    for n, d in read_jsonl(train_file, what="the training split"):
+        try:
+            scene = instance(d["task"], int(d["seed"])).scene
+            if d.get("refusal"):
+                target: Understood | Refusal = Refusal(d["refusal"]["kind"], d["refusal"]["about"])
+            else:
+                target = Understood(parse_stages(d["stages"]))
+        except (KeyError, TypeError, ValueError) as e:
+            raise TrainingError(f"{train_file}:{n} is not a goal-mode example ({e}): regenerate the corpus") from None
+        learned = list(paper_skills()) if d.get("learned") else []
+        planner = Planner(backend=None, learned=learned, mode="goal")  # type: ignore[arg-type]
+        out.append((planner.messages(d.get("resolved", d["command"]), scene), answer_text(target)))
     return out
 
 
@@ -142,6 +180,7 @@ def train_adapter(
     torch.manual_seed(cfg.seed)
     pairs = conversations(train_file, cfg)
     tok, model = _load_base(cfg.threads)
+    resume = out_dir / "peft"
     rows = []
     for messages, answer in pairs:
         text = tok.apply_chat_template(messages, tokenize=False, add_generation_prompt=True)
@@ -151,7 +190,12 @@ def train_adapter(
     lora = LoraConfig(
         r=cfg.rank, lora_alpha=cfg.alpha, lora_dropout=0.05, target_modules=list(LORA_TARGETS), task_type="CAUSAL_LM"
     )
-    model = get_peft_model(model, lora)
+    if cfg.resume and (resume / "adapter_config.json").is_file():  # more steps on an adapter trained before
+        from peft import PeftModel
+
+        model = PeftModel.from_pretrained(model, str(resume), is_trainable=True)
+    else:
+        model = get_peft_model(model, lora)
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=0.0)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: max(0.0, 1.0 - s / cfg.steps))

@@ -23,6 +23,8 @@ class EventKind(StrEnum):
     RUN_STARTED = "run_started"  # data: command
     PERCEIVED = "perceived"  # data: objects (name, class, position), seconds
     QUESTION = "question"  # data: question, choices
+    UNDERSTOOD = "understood"  # data: text, words, goal (stages of predicates)
+    REFUSED = "refused"  # data: refuse (kind), about, reason, alternatives, text
     PLAN_READY = "plan_ready"  # data: plan (sub-tasks and calls), feasible, reason
     PLAN_EDITED = "plan_edited"  # data: edit, plan
     SUBTASK_STARTED = "subtask_started"  # data: subtask (index), description
@@ -43,7 +45,7 @@ class EventKind(StrEnum):
     MESSAGE = "message"  # data: text (anything else worth showing a person)
 
 
-TERMINAL = (EventKind.TASK_DONE, EventKind.TASK_FAILED)
+TERMINAL = (EventKind.TASK_DONE, EventKind.TASK_FAILED, EventKind.REFUSED)
 
 
 @dataclass(frozen=True)

@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult, Plan, Scene, SceneObject
+from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult, Plan, Pose, Scene, SceneObject
 from llmhrc.core.catalog import CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
+from llmhrc.core.scene import PLACES, TargetName
 from llmhrc.perception.obstacles import free_place, obstacles_between
 from llmhrc.robot.base import Robot
 from llmhrc.robot.targets import in_container, local_xy
@@ -70,11 +71,8 @@ class _BlockedError(Exception):
 
 def reach_target(call: MotionCall) -> str | None:
     """The object a call reaches for (``move_to_position(bowl_above)`` → ``bowl``), or None."""
-    if call.name == "move_to_position" and call.args and call.args[0] != "init":
-        name = str(call.args[0])
-        for suffix in ("_above", "_inside"):
-            name = name.removesuffix(suffix)
-        return name
+    if call.name == "move_to_position" and call.args and call.args[0] not in PLACES:
+        return TargetName.parse(str(call.args[0])).base
     if call.name == "close_move" and call.args:
         return str(call.args[0])
     return None
@@ -206,6 +204,11 @@ class Executor:
 
     def _execute(self, call: MotionCall, scene: Scene) -> MotionResult:
         try:
+            where = self._place_pose(call, scene)
+            if isinstance(where, MotionResult):
+                return where
+            if where is not None:
+                return self.robot.move_to_position(where, scene)
             res = execute_call(self.robot, call, scene, self.skills)
         except UnknownObjectError as e:  # perception does not see (or no longer sees) the object
             return MotionResult.failed(Failure.PERCEPTION_MISS, str(e))
@@ -214,6 +217,35 @@ class Executor:
         if not res.ok and call.name == DMP_PUBLISH.name and res.failure is not Failure.STOPPED:
             return MotionResult.failed(Failure.DMP_FAILED, res.detail, res.duration)
         return res
+
+    def _place_pose(self, call: MotionCall, scene: Scene) -> Pose | MotionResult | None:
+        """The pose of a place target (``table``, ``person``, ``X_beside``), found here; None for others."""
+        if call.name != "move_to_position" or not call.args:
+            return None
+        target = TargetName.parse(str(call.args[0]))
+        if str(target) not in ("table", "person") and target.suffix != "_beside":
+            return None
+        if str(target) == "person":
+            handover = getattr(self.robot, "handover_pose", None)
+            if handover is None:
+                return MotionResult.failed(Failure.UNREACHABLE, "this robot has no pose to hand things over")
+            return handover()
+        area = getattr(self.robot, "table_area", None)
+        place_pose = getattr(self.robot, "table_place_pose", None)
+        held = getattr(self.robot, "held", None)
+        if area is None or place_pose is None:
+            return MotionResult.failed(Failure.UNREACHABLE, "this robot cannot find a free spot on the table")
+        if held is None:
+            return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the hand holds nothing to set down")
+        what = scene.get(held.name) if held.name in scene else SceneObject(held.name, held.cls, (0.0, 0.0, 0.0))
+        if target.suffix == "_beside":
+            near = scene.get(target.base)  # raises UnknownObjectError → a perception miss
+            what = SceneObject(what.name, what.cls, near.position, what.size)
+        spot = free_place(scene, what, area(), [])
+        if spot is None:
+            return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the table has no free spot for {held.name}")
+        self.bus.emit(EventKind.MESSAGE, text=f"{call}: setting {held.name} down at ({spot[0]:.2f}, {spot[1]:.2f})")
+        return place_pose(*spot)
 
     def _note_carry(self, call: MotionCall, target: str | None, scene: Scene) -> None:
         """Follow what the hand takes and puts down, and tell the perceiver where it was put

@@ -27,17 +27,19 @@ from typing import Any
 import numpy as np
 
 from llmhrc.core import LlmhrcError, Plan, Scene, SubTask
-from llmhrc.core.goals import Goal
+from llmhrc.core.goals import Goal, Predicate
 from llmhrc.core.paths import data_home
 from llmhrc.core.text import command_text
 from llmhrc.planner.ambiguity import Clarification, with_choice
+from llmhrc.planner.confirm import CONFIRM, YES
 from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.planner import Planner, PlanResult
+from llmhrc.planner.understanding import Refusal, Understood
 from llmhrc.planner.validate import validate
 from llmhrc.robot.base import CameraFrame
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimConfig, SimHSR
-from llmhrc.robot.sim.tasks import TASKS, goal_holds
+from llmhrc.robot.sim.tasks import TASKS, appliance_facts, goal_holds
 from llmhrc.robot.sim.truth import true_scene
 from llmhrc.runtime.control import RunControl
 from llmhrc.runtime.events import EventBus, EventKind, RunLog, new_run_id
@@ -76,6 +78,7 @@ STATES = (
     "teach_review",
     "done",
     "failed",
+    "refused",
     "stopped",
     "estopped",
 )
@@ -176,6 +179,9 @@ class Session:
         self.plan: Plan | None = None
         self.verdict: Verdict | None = None
         self.question: Clarification | None = None
+        self.understood: Understood | None = None
+        self.refusal: Refusal | None = None
+        self._facts: tuple[Predicate, ...] = ()  # known at planning time besides the scene (knobs, doors)
         self.help: dict[str, Any] | None = None
         self.outcome: RunOutcome | None = None
         self.success: bool | None = None
@@ -233,9 +239,14 @@ class Session:
                 raise SessionError("there is no question to answer")
             if choice not in self.question.choices:
                 raise SessionError(f"{choice!r} is not one of {', '.join(self.question.choices)}")
-            command = with_choice(self.command, self.question, choice)
-            self.question = None
-            self._start(self._plan_work, command)
+            q, self.question = self.question, None
+            if q.cls == CONFIRM:
+                if choice == YES:
+                    self._start(self._plan_work, self.command, q.understood)
+                else:
+                    self._refuse(Refusal("not_meant", "", self.command))
+                return
+            self._start(self._plan_work, with_choice(self.command, q, choice))
 
     def approve(self) -> None:
         """Run the plan under review (never one the feasibility check rejects: see :meth:`approve_anyway`)."""
@@ -368,7 +379,7 @@ class Session:
             if problems:
                 raise PlanEditError("the edited plan does not validate: " + "; ".join(problems))
             self.plan = plan
-            self.verdict = check(plan, scene, open_doors=self._open_doors(), learned=learned)
+            self.verdict = check(plan, scene, open_doors=self._open_doors(), learned=learned, facts=self._facts)
             self._status = {}
             edit = {"kind": kind, "subtask": subtask, "call": call, "old": old, "new": new or ""}
             self.bus.emit(EventKind.PLAN_EDITED, edit=edit, plan=self._plan_json(), feasible=self.verdict.feasible)
@@ -516,6 +527,10 @@ class Session:
                 "question": None
                 if self.question is None
                 else {"question": self.question.question, "choices": list(self.question.choices)},
+                "understood": None
+                if self.understood is None
+                else {"words": self.understood.words(), "goal": self.understood.to_json()["goal"]},
+                "refusal": None if self.refusal is None else self.refusal.to_json(),
                 "help": self.help,
                 "teach": None if self.proposal is None else self.proposal.to_dict(),
                 "teaching": self._teaching,
@@ -594,6 +609,7 @@ class Session:
         self.bus.subscribe(self.log)
         self.command = command
         self.result = self.plan = self.verdict = self.question = self.help = self.outcome = None
+        self.understood = self.refusal = None
         self.success, self.reason, self.proposal = None, "", None
         self._status, self._snapshots, self._taught, self._resume_at = {}, {}, set(), (0, 0)
         self._anyway = False
@@ -629,18 +645,24 @@ class Session:
             return task.goal(scene)
         return ()
 
-    def _plan_work(self, command: str) -> None:
+    def _plan_work(self, command: str, understood: Understood | None = None) -> None:
         self.state = "planning"
         t0 = time.perf_counter()
         scene = self._executor().perceive()
         self._last_scene = self._plan_scene = scene
+        self._facts = appliance_facts(self.robot.world)
         self._annotate_scan()
         try:
             planner = self.planner
             planner.learned = self._learned()
-            out = planner.plan(command, scene, self._goal(self.command, scene), self._open_doors())
+            out = planner.plan(
+                command, scene, self._goal(self.command, scene), self._open_doors(), self._facts, understood
+            )
         except LlmhrcError as e:
             self._finish_failed(str(e))
+            return
+        if isinstance(out, Refusal):
+            self._refuse(out)
             return
         if isinstance(out, Clarification):
             self.question = out
@@ -648,6 +670,12 @@ class Session:
             self.bus.emit(EventKind.QUESTION, question=out.question, choices=list(out.choices))
             return
         self.result, self.plan, self.verdict = out, out.plan, out.verdict
+        self.understood = out.understood
+        if out.understood is not None:
+            u = out.understood
+            self.bus.emit(
+                EventKind.UNDERSTOOD, text=f"I understood: {u.words()}", words=u.words(), goal=u.to_json()["goal"]
+            )
         v = out.verdict
         self.bus.emit(
             EventKind.PLAN_READY,
@@ -709,16 +737,25 @@ class Session:
     def _blocked(self) -> str | None:
         """Why the plan must not run as it is: the feasibility check fails it at a step that no teaching fixes."""
         v = self.verdict
-        if self.plan is None or v is None or v.feasible or v.failed_at is None or self._anyway:
+        if self.plan is None or v is None or self._anyway:
             return None
-        k = v.failed_at[0]
-        if k in self._taught or teach_task_for(self.plan.subtasks[k].description) is not None:
-            return None
-        return v.reason or "the plan does not reach its goal"
+        if not v.feasible and v.failed_at is not None:
+            k = v.failed_at[0]
+            if k in self._taught or teach_task_for(self.plan.subtasks[k].description) is not None:
+                return None
+            return v.reason or "the plan does not reach its goal"
+        if not self.plan.goal:
+            return (
+                "the plan states no goal, so nothing could check that it does what was asked "
+                "(the default goal mode always states one)"
+            )
+        return None
 
     def _verdict(self) -> Verdict:
         assert self.plan is not None
-        return check(self.plan, self._scene(), open_doors=self._open_doors(), learned=self._learned())
+        return check(
+            self.plan, self._scene(), open_doors=self._open_doors(), learned=self._learned(), facts=self._facts
+        )
 
     def _ask_help(self, k: int, call: int | None, why: str) -> None:
         """Hold before sub-task ``k``, which the feasibility check says cannot work (``why``): teach it, or run it."""
@@ -839,6 +876,14 @@ class Session:
             self.success, self.reason = True, ""
         self.state = "done" if self.success else "failed"
         self.bus.emit(EventKind.TASK_DONE, success=self.success, reason=self.reason, sim_time=round(self.robot.time, 2))
+
+    def _refuse(self, refusal: Refusal) -> None:
+        """End the run without moving: the command is not one to act on (the reason says why)."""
+        self.refusal = refusal
+        self.state = "refused"
+        self.reason = refusal.message()
+        self.success = False
+        self.bus.emit(EventKind.REFUSED, **refusal.to_json(), text=self.reason)
 
     def _finish_failed(self, reason: str) -> None:
         self.state = "failed"

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from llmhrc.core import InvalidArgumentError, MotionCall, UnknownObjectError
 from llmhrc.core.catalog import Kind, kind_of_label
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
+from llmhrc.core.scene import PLACES, SUFFIXES
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,14 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
     for s in (
         SkillSpec(
             "move_to_position",
-            (Param("target", "target", "an object name, NAME_above (10 mm over it), NAME_inside, or init"),),
+            (
+                Param(
+                    "target",
+                    "target",
+                    "an object name, NAME_above (10 mm over it), NAME_inside, NAME_beside (on the table next "
+                    "to it), table (a free spot on it), person (held out to the person in front) or init",
+                ),
+            ),
             "controls the robot end effector to reach the desired pose by updating joint angles through "
             "the calculation of inverse kinematics. 'init' is the initial (home) position.",
         ),
@@ -99,6 +107,7 @@ BASIC_LIBRARY: dict[str, SkillSpec] = {
 SUFFIX_KINDS = {
     "_above": (Kind.GRASPABLE, Kind.CONTAINER),  # put something on it
     "_inside": (Kind.CONTAINER, Kind.APPLIANCE),  # put something in it
+    "_beside": (Kind.GRASPABLE, Kind.CONTAINER),  # set something down on the table next to it
 }
 
 
@@ -110,7 +119,7 @@ def appliances_among(names: Iterable[str]) -> list[str]:
 def valid_targets(names: Iterable[str]) -> list[str]:
     """Every ``target`` a scene allows: ``init``, each name, and the suffixes that make sense for it."""
     names = list(names)
-    out = ["init", *names]
+    out = [*PLACES, *names]
     for suffix, kinds in SUFFIX_KINDS.items():
         out += [n + suffix for n in names if kind_of_label(n) in kinds]
     return out
@@ -172,13 +181,14 @@ def bind(
                 raise InvalidArgumentError(f"{call}: {p.name} must be an object name ({p.doc})")
             if known_objects is not None:
                 base = v
-                for s in ("_above", "_inside"):
+                for s in SUFFIXES:
                     if p.kind == "target" and v.endswith(s):
                         base = v[: -len(s)]
-                if not (p.kind == "target" and v == "init") and base not in known_objects:
+                if not (p.kind == "target" and v in PLACES) and base not in known_objects:
                     raise UnknownObjectError(base, known_objects)
                 if p.kind == "target" and base != v and kind_of_label(base) not in SUFFIX_KINDS[v[len(base) :]]:
-                    what = "inside" if v.endswith("_inside") else "top to put things on"
+                    suffix = v[len(base) :]
+                    what = {"_inside": "inside", "_above": "top to put things on"}.get(suffix, "side on the table")
                     raise InvalidArgumentError(f"{call}: {base} has no {what}; move_to_position({base}) reaches it")
         out[p.name] = v
     return out

@@ -44,15 +44,29 @@ def place_target(dest: str) -> str:
     return f"{dest}_inside" if inside else f"{dest}_above"
 
 
-def put_sequence(obj: str, dest_target: str, grip: str | None = None) -> list[MotionCall]:
-    """The paper's instructive example: init, object, close, init, destination, open, init."""
+def pick_sequence(obj: str, grip: str | None = None) -> list[MotionCall]:
+    """The first half of the paper's instructive example: init, object, close, init."""
     grip = grip or ("close_low" if obj.rstrip("0123456789") in GENTLE else "close")
     return [
         _c("move_to_position", "init"),
         _c("move_to_position", obj),
         _c("gripper_control", grip),
         _c("move_to_position", "init"),
-        _c("move_to_position", dest_target),
+    ]
+
+
+def put_sequence(obj: str, dest_target: str, grip: str | None = None, held: bool = False) -> list[MotionCall]:
+    """The paper's instructive example: init, object, close, init, destination, open, init
+    (from the destination on when the object is already in the hand)."""
+    place = [_c("move_to_position", dest_target), _c("gripper_control", "open"), _c("move_to_position", "init")]
+    return place if held else [*pick_sequence(obj, grip), *place]
+
+
+def switch_off_sequence(appliance: str) -> list[MotionCall]:
+    return [
+        _c("move_to_position", f"{appliance}_knob"),
+        _c("gripper_control", "close"),
+        _c("rotate_waist", -KNOB_TURN_DEG),
         _c("gripper_control", "open"),
         _c("move_to_position", "init"),
     ]
@@ -110,7 +124,9 @@ class Template:
     expand: Callable[..., list[SubTask]]
 
 
-def _put(obj: str, dest: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+def _put(
+    obj: str, dest: str, learned: Iterable[LearnedSkill] = (), held: str | None = None, **_: object
+) -> list[SubTask]:
     target = place_target(dest)
     if kind_of_label(dest) == Kind.APPLIANCE:
         text = f"put the {_spoken(obj)} into the {_spoken(dest)}"
@@ -120,14 +136,64 @@ def _put(obj: str, dest: str, learned: Iterable[LearnedSkill] = ()) -> list[SubT
         text = f"stack {obj} on {dest}"
     else:
         text = f"put the {_spoken(obj)} on the {_spoken(dest)}"
-    return [SubTask(text, tuple(put_sequence(obj, target)))]
+    return [SubTask(text, tuple(put_sequence(obj, target, held=held == obj)))]
+
+
+def _source_words(source: tuple[str, ...] | None) -> str:
+    if source and source[0] in ("inside", "on"):
+        prep = "out of" if source[0] == "inside" else "off"
+        return f" {prep} the {_spoken(source[1])}"
+    return ""
+
+
+def _pick(
+    obj: str, learned: Iterable[LearnedSkill] = (), source: tuple[str, ...] | None = None, **_: object
+) -> list[SubTask]:
+    return [SubTask(f"pick up the {_spoken(obj)}{_source_words(source)} and hold it", tuple(pick_sequence(obj)))]
+
+
+def _hand_over(
+    obj: str,
+    learned: Iterable[LearnedSkill] = (),
+    held: str | None = None,
+    source: tuple[str, ...] | None = None,
+    **_: object,
+) -> list[SubTask]:
+    calls = [] if held == obj else pick_sequence(obj)
+    text = f"hand the {_spoken(obj)}{_source_words(source) if held != obj else ''} to the person"
+    return [SubTask(text, (*calls, _c("move_to_position", "person")))]
+
+
+def _put_down(
+    obj: str,
+    learned: Iterable[LearnedSkill] = (),
+    held: str | None = None,
+    source: tuple[str, ...] | None = None,
+    **_: object,
+) -> list[SubTask]:
+    if source and source[0] == "inside" and held != obj:
+        text = f"take the {_spoken(obj)} out of the {_spoken(source[1])}"
+    else:
+        text = f"put the {_spoken(obj)} down on the table"
+    return [SubTask(text, tuple(put_sequence(obj, "table", held=held == obj)))]
+
+
+def _put_beside(
+    obj: str, other: str, learned: Iterable[LearnedSkill] = (), held: str | None = None, **_: object
+) -> list[SubTask]:
+    text = f"put the {_spoken(obj)} on the table beside the {_spoken(other)}"
+    return [SubTask(text, tuple(put_sequence(obj, f"{other}_beside", held=held == obj)))]
+
+
+def _switch_off(appliance: str, learned: Iterable[LearnedSkill] = (), **_: object) -> list[SubTask]:
+    return [SubTask(f"switch off the {_spoken(appliance)}", tuple(switch_off_sequence(appliance)))]
 
 
 def _put_goal(obj: str, dest: str) -> Goal:
     return (Predicate("inside" if place_target(dest).endswith("_inside") else "on", (obj, dest)),)
 
 
-def _door(action: str, appliance: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+def _door(action: str, appliance: str, learned: Iterable[LearnedSkill] = (), **_: object) -> list[SubTask]:
     names = _learned_for(action, appliance, learned)
     if names:
         calls = [_c("dmp_publish", n) for n in names] + [_c("gripper_control", "open"), _c("move_to_position", "init")]
@@ -136,12 +202,12 @@ def _door(action: str, appliance: str, learned: Iterable[LearnedSkill] = ()) -> 
     return [SubTask(f"{action} the {_spoken(appliance)}", tuple(calls))]
 
 
-def _power_on(appliance: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+def _power_on(appliance: str, learned: Iterable[LearnedSkill] = (), **_: object) -> list[SubTask]:
     return [SubTask(f"power on the {_spoken(appliance)}", tuple(power_on_sequence(appliance)))]
 
 
 def _heat(appliance: str) -> Callable[..., list[SubTask]]:
-    def expand(obj: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+    def expand(obj: str, learned: Iterable[LearnedSkill] = (), **_: object) -> list[SubTask]:
         learned = list(learned)
         return [
             *_door("open", appliance, learned),
@@ -153,7 +219,7 @@ def _heat(appliance: str) -> Callable[..., list[SubTask]]:
     return expand
 
 
-def _taught(name: str, learned: Iterable[LearnedSkill] = ()) -> list[SubTask]:
+def _taught(name: str, learned: Iterable[LearnedSkill] = (), **_: object) -> list[SubTask]:
     skill = _learned_skill(name, learned)
     # like a taught door skill: let go and step back, unless the skill ends holding its target
     rest = () if skill.grasps else (_c("gripper_control", "open"), _c("move_to_position", "init"))
@@ -186,16 +252,28 @@ def _heat_goal(appliance: str) -> Callable[..., Goal]:
     )
 
 
+HOLDING = ("pick", "hand_over")  # templates that end with the object in the hand
+
 TEMPLATES: dict[str, Template] = {
     t.name: t
     for t in (
         Template("put", ("graspable", "destination"), "put an object on or into another", _put_goal, _put),
         Template("open", ("appliance",), "open an appliance's door",
-                 lambda a: (Predicate("door_open", (a,)),), lambda a, learned=(): _door("open", a, learned)),
+                 lambda a: (Predicate("door_open", (a,)),), lambda a, learned=(), **_: _door("open", a, learned)),
         Template("close", ("appliance",), "close an appliance's door",
-                 lambda a: (Predicate("door_closed", (a,)),), lambda a, learned=(): _door("close", a, learned)),
+                 lambda a: (Predicate("door_closed", (a,)),), lambda a, learned=(), **_: _door("close", a, learned)),
         Template("power_on", ("appliance",), "turn an appliance's knob on",
                  lambda a: (Predicate("powered", (a,)),), _power_on),
+        Template("switch_off", ("appliance",), "turn an appliance's knob off",
+                 lambda a: (Predicate("off", (a,)),), _switch_off),
+        Template("pick", ("graspable",), "pick an object up and hold it",
+                 lambda o: (Predicate("holding", (o,)),), _pick),
+        Template("hand_over", ("graspable",), "hand an object to the person in front of the robot",
+                 lambda o: (Predicate("given", (o,)),), _hand_over),
+        Template("put_down", ("graspable",), "put an object down on a free spot of the table (or take it out)",
+                 lambda o: (Predicate("on_table", (o,)),), _put_down),
+        Template("put_beside", ("graspable", "graspable_or_container"), "put an object on the table beside another",
+                 lambda o, b: (Predicate("beside", (o, b)),), _put_beside),
         Template("warm_up", ("graspable",), "heat an object in the microwave", _heat_goal("microwave"),
                  _heat("microwave")),
         Template("roast", ("graspable",), "roast an object in the oven", _heat_goal("oven"), _heat("oven")),
@@ -216,6 +294,7 @@ def expand(calls: Iterable[SkillCall], learned: Iterable[LearnedSkill] = (), sce
     subtasks: list[SubTask] = []
     goal: list[Predicate] = []
     flat: list[SkillCall] = []
+    held: str | None = None
     for sc in calls:
         if sc.name == "clean_table":
             if scene is None:
@@ -231,7 +310,8 @@ def expand(calls: Iterable[SkillCall], learned: Iterable[LearnedSkill] = (), sce
             raise ValueError(f"{sc}: {t.name} takes {len(t.params)} argument(s) ({', '.join(t.params)})")
         if len(set(sc.args)) != len(sc.args):
             raise ValueError(f"{sc}: the object and its destination must differ")
-        subtasks += t.expand(*sc.args, learned=learned)
+        subtasks += t.expand(*sc.args, learned=learned, held=held)
+        held = sc.args[0] if sc.name in HOLDING else None
         effects = _learned_skill(sc.args[0], learned).effects if sc.name == "skill" else t.goal(*sc.args)
         goal += [p for p in effects if p not in goal]
     return Plan(tuple(subtasks), tuple(goal))
@@ -272,6 +352,7 @@ def arguments_for(kind: str, names: Iterable[str], skills: Iterable[str] = ()) -
         return list(skills)
     kinds = {
         "graspable": (Kind.GRASPABLE,),
+        "graspable_or_container": (Kind.GRASPABLE, Kind.CONTAINER),
         "destination": (Kind.GRASPABLE, Kind.CONTAINER, Kind.APPLIANCE),
         "appliance": (Kind.APPLIANCE,),
     }[kind]

@@ -23,6 +23,8 @@ TABLE_HALF_LENGTH = 1.6
 # the lift column must stay clear of the table edge; the base itself fits under the top
 BASE_X_MAX = TABLE_FRONT_X - 0.14
 STANDOFF_X = 0.22  # where "init" parks the base: the hand clears an open door
+# where "person" holds an object out: over the table's front edge at chest height, in front of the robot
+HANDOVER_POINT = (TABLE_FRONT_X - 0.02, 0.0, TABLE_HEIGHT + 0.34)
 
 ALL_OBJECT_CLASSES = ("apple", "plate", "bowl", "cup", "cup", "cup", "bottle", "bottle", "storage_box")
 

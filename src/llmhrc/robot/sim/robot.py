@@ -697,6 +697,10 @@ class SimHSR:
         rot = hand_rotation(facing(kitchen.TABLE_YAW))
         return Pose.from_matrix(np.array([x, y, TABLE_HEIGHT + PLACE_CLEARANCE + height]), rot)
 
+    def handover_pose(self) -> Pose:
+        """The grasp-site pose that holds what is in the hand out to the person (``person``)."""
+        return Pose.from_matrix(np.asarray(kitchen.HANDOVER_POINT, float), hand_rotation(facing(kitchen.TABLE_YAW)))
+
     def _clutter_top(self, scene: Scene) -> float:
         """Highest top of the free objects on the table, except the one held."""
         tops = [

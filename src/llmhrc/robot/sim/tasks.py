@@ -11,10 +11,20 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from llmhrc.core import Scene
-from llmhrc.core.catalog import APPLIANCES, CLEAN_CLASSES, CONTAINERS, DOOR_CLOSED, DOOR_OPEN, GRASPABLES, KNOB_ON
+from llmhrc.core.catalog import (
+    APPLIANCES,
+    CLEAN_CLASSES,
+    CONTAINERS,
+    DOOR_CLOSED,
+    DOOR_OPEN,
+    GRASPABLES,
+    KNOB_ON,
+    TABLE_HEIGHT,
+)
 from llmhrc.core.geometry import rot_z
 from llmhrc.core.goals import Goal, Predicate
 from llmhrc.robot.sim import kitchen
@@ -23,6 +33,9 @@ from llmhrc.robot.sim.world import World
 
 OPEN_ANGLE_DEG = 88.0  # how far base_cycle_move swings a door open
 KNOB_TURN_DEG = 90.0
+KNOB_OFF = 0.35  # radians (20°): a knob turned back this far is off
+HANDOVER_TOLERANCE = 0.12  # metres from the hand-over point that count as held out to the person
+BESIDE_MAX = 0.25  # metres between the centres of two objects side by side
 
 
 def door_angle(world: World, appliance: str) -> float:
@@ -117,8 +130,55 @@ class SimTask:
         return goal_holds(world, self.goal(true_scene(world)))
 
 
+def _supported(world: World, obj: str) -> str | None:
+    """What ``obj`` rests on or in (an appliance, a container, another object), or None."""
+    for a in world.spec.appliances:
+        if inside_appliance(world, obj, a):
+            return a
+    for other in world.spec.objects:
+        if other != obj and (on_top_of(world, obj, other) or on_top_of(world, obj, other, inside=True)):
+            return other
+    return None
+
+
+def on_table(world: World, obj: str) -> bool:
+    """Standing on the table top itself (upright, not on or in anything)."""
+    bottom = world.body_pos(obj)[2]
+    return abs(bottom - TABLE_HEIGHT) <= 0.02 and upright(world, obj, 30.0) and _supported(world, obj) is None
+
+
+def lifted(world: World, obj: str) -> bool:
+    """Off the table and resting on nothing: in the hand."""
+    bottom = world.body_pos(obj)[2]
+    return bottom > TABLE_HEIGHT + 0.025 and _supported(world, obj) is None
+
+
 def holds(world: World, p: Predicate) -> tuple[bool, str]:
     """Does one goal predicate hold in the simulator? (ok, why not)"""
+    if p.name == "off":
+        (a,) = p.args
+        ang = knob_angle(world, a)
+        return ang <= KNOB_OFF, "" if ang <= KNOB_OFF else f"{a} still on (knob at {np.degrees(ang):.0f} deg)"
+    if p.name in ("holding", "given"):
+        (o,) = p.args
+        if not lifted(world, o):
+            return False, f"{o} is not in the hand"
+        if p.name == "given":
+            d = float(np.linalg.norm(object_center(world, o) - np.asarray(kitchen.HANDOVER_POINT)))
+            return (
+                d <= HANDOVER_TOLERANCE,
+                "" if d <= HANDOVER_TOLERANCE else f"{o} held {d:.2f} m from the hand-over point",
+            )
+        return True, ""
+    if p.name == "on_table":
+        (o,) = p.args
+        ok = on_table(world, o)
+        return ok, "" if ok else f"{o} is not standing on the table"
+    if p.name == "beside":
+        o, b = p.args
+        gap = float(np.hypot(*(world.body_pos(o)[:2] - world.body_pos(b)[:2])))
+        ok = on_table(world, o) and gap <= BESIDE_MAX
+        return ok, "" if ok else f"{o} is not on the table beside {b} ({gap:.2f} m apart)"
     if p.name in ("door_open", "door_closed"):
         (a,) = p.args
         ang = door_angle(world, a)
@@ -137,6 +197,58 @@ def holds(world: World, p: Predicate) -> tuple[bool, str]:
         return ok, "" if ok else f"{a} is not in the {b}"
     ok = on_top_of(world, a, b) and upright(world, a, 30.0)
     return ok, "" if ok else f"{a} is not on {b}"
+
+
+def appliance_facts(world: World) -> tuple[Predicate, ...]:
+    """Each appliance's door and knob as the simulator has them (what the planner's state starts from)."""
+    out: list[Predicate] = []
+    for a in world.spec.appliances:
+        ang = door_angle(world, a)
+        if ang >= DOOR_OPEN:
+            out.append(Predicate("door_open", (a,)))
+        if APPLIANCES[a].has_knob and knob_angle(world, a) >= KNOB_ON:
+            out.append(Predicate("powered", (a,)))
+    return tuple(out)
+
+
+def set_start(world: World, facts: Goal) -> None:
+    """Make ``facts`` true in the simulator before a run: knobs on, doors open, objects put in or on things.
+
+    Raises:
+        ValueError: a fact the simulator cannot set up (a name it does not hold, an object in the hand).
+    """
+    m, d = world.model, world.data
+    for p in facts:
+        if any(a not in world.spec.objects and a not in world.spec.appliances for a in p.args):
+            raise ValueError(
+                f"cannot start with {p}: this scene holds {', '.join([*world.spec.objects, *world.spec.appliances])}"
+            )
+        if p.name == "powered":
+            d.qpos[m.jnt_qposadr[m.joint(f"{p.args[0]}_knob").id]] = np.radians(KNOB_TURN_DEG)
+        elif p.name == "door_open":
+            d.qpos[m.jnt_qposadr[m.joint(f"{p.args[0]}_door").id]] = STARTS_OPEN
+        elif p.name in ("inside", "on") and p.args[1] in world.spec.appliances:
+            g = APPLIANCES[p.args[1]]
+            (x0, x1), (y0, y1), (z0, _) = g.cavity
+            local = np.array([(x0 + x1) / 2, (y0 + y1) / 2, z0 + 0.003])
+            _place(world, p.args[0], world.body_pos(p.args[1]) + world.body_mat(p.args[1]) @ local)
+        elif p.name in ("inside", "on"):
+            b = p.args[1]
+            cls = world.spec.objects[b].cls
+            top = CONTAINERS[cls].floor if cls in CONTAINERS else GRASPABLES[cls].height
+            _place(world, p.args[0], world.body_pos(b) + np.array([0.0, 0.0, top + 0.003]))
+        elif p.name not in ("door_closed", "off", "on_table"):
+            raise ValueError(f"cannot start with {p}: the simulator sets up powered, door_open, inside and on")
+    mujoco.mj_forward(m, d)
+    world.step(int(0.5 / m.opt.timestep))  # let what was put somewhere settle
+
+
+def _place(world: World, obj: str, bottom: np.ndarray) -> None:
+    m, d = world.model, world.data
+    adr = int(m.jnt_qposadr[m.body(obj).jntadr[0]])
+    d.qpos[adr : adr + 3] = bottom
+    d.qpos[adr + 3 : adr + 7] = (1.0, 0.0, 0.0, 0.0)
+    d.qvel[int(m.jnt_dofadr[m.body(obj).jntadr[0]]) : int(m.jnt_dofadr[m.body(obj).jntadr[0]]) + 6] = 0.0
 
 
 def goal_holds(world: World, goal: Goal) -> tuple[bool, str]:

@@ -205,6 +205,12 @@ function chatFor(ev) {
     case "question":
       say("question", `${ev.question} (${(ev.choices || []).join(", ")})`);
       break;
+    case "understood":
+      say("plan", `I understood: ${ev.words}`);
+      break;
+    case "refused":
+      say("fail", ev.text || `I won't do that: ${ev.reason || ""}`);
+      break;
     case "plan_ready":
       say("plan", ev.feasible === false ? `Plan ready, but it may not reach the goal: ${ev.reason || ""}` : "Plan ready for review.");
       break;
@@ -363,6 +369,16 @@ function renderPlan(st, force = false) {
   const tree = $("plan-tree");
   const plan = st.plan;
   $("plan-command").textContent = st.command ? `“${st.command}”` : "";
+  const understood = $("understood");
+  understood.hidden = !st.understood && !st.refusal;
+  if (st.understood) {
+    $("understood-words").textContent = `I understood: ${st.understood.words}`;
+    $("understood-goal").textContent = st.understood.goal.map((stage) => stage.join(" ∧ ")).join("  →  ");
+  } else if (st.refusal) {
+    $("understood-words").textContent = `Refused: ${st.refusal.reason}`;
+    $("understood-goal").textContent = st.refusal.alternatives.length ? `I can: ${st.refusal.alternatives.join("; ")}` : "";
+  }
+  understood.classList.toggle("refused", Boolean(st.refusal));
   $("review-bar").hidden = st.state !== "review";
   // a plan the feasibility check rejects runs only when the person says so, having read why
   const blocked = st.state === "review" ? st.blocked : null;

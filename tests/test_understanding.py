@@ -1,0 +1,153 @@
+"""The understood goal: the model states what a command asks for (or refuses), the search plans it.
+
+The model here is a recorded OpenAI-compatible server over real HTTP; the search, the feasibility
+check and the MiniLM confirmation are real.
+"""
+
+import json
+
+import pytest
+
+from llmhrc.core.goals import final_goal, goal_words, parse_goal, parse_stages, stages_words
+from llmhrc.planner.ambiguity import Clarification
+from llmhrc.planner.backends import RecordedServer, Reply
+from llmhrc.planner.code import PlanParseError
+from llmhrc.planner.confirm import CONFIRM, YES
+from llmhrc.planner.defaults import make_planner
+from llmhrc.planner.planner import PlanResult
+from llmhrc.planner.understanding import Refusal, facts, read_understanding, understanding_schema
+from llmhrc.robot.sim.tasks import instance
+
+
+@pytest.fixture(scope="module")
+def kitchen():
+    return instance("warm_up_apple", 3)
+
+
+def _goal(*stages):
+    return json.dumps({"goal": [list(s) for s in stages]})
+
+
+def _plan(srv, command, kitchen, **kw):
+    planner = make_planner(srv.backend(), mode="goal", shots=0)
+    return planner.plan(command, kitchen.scene, (), kitchen.open_doors, **kw)
+
+
+def test_a_composition_is_understood_in_stages_and_planned_whole(kitchen):
+    answer = _goal(["inside(apple, microwave)"], ["door_closed(microwave)"])
+    with RecordedServer([Reply(answer)]) as srv:
+        out = _plan(srv, "put the apple in the microwave and shut the door", kitchen)
+        sent = srv.requests[0]
+    assert isinstance(out, PlanResult)
+    assert out.understood.words() == "first the apple in the microwave, then the microwave's door closed"
+    assert [st.description for st in out.plan.subtasks] == [
+        "open the microwave",
+        "put the apple into the microwave",
+        "close the microwave",
+    ]
+    assert out.verdict.feasible and out.plan.goal == parse_goal("inside(apple, microwave) & door_closed(microwave)")
+    # the schema sent restricts every fact to this scene's objects
+    schema = json.dumps(sent["response_format"])
+    assert "inside(apple, microwave)" in schema and "bowl" not in schema
+
+
+def test_a_refusal_names_its_reason_and_what_the_robot_can_do_instead(kitchen):
+    with RecordedServer([Reply(json.dumps({"refuse": "no_skill", "about": "cut"}))]) as srv:
+        out = _plan(srv, "cut the apple in half", kitchen)
+    assert isinstance(out, Refusal) and out.kind == "no_skill"
+    assert "no skill of this robot does 'cut'" in out.message()
+    assert any("hand an object to the person" in a for a in out.alternatives)
+
+
+def test_a_goal_about_nothing_the_command_names_is_asked_about_not_run(kitchen):
+    roast = _goal(["inside(apple, oven)", "door_closed(oven)", "powered(oven)"])
+    with RecordedServer([Reply(roast)]) as srv:
+        out = _plan(srv, "sing me a song", kitchen)
+        assert isinstance(out, Clarification) and out.cls == CONFIRM and out.choices == (YES, "no")
+        assert out.question.startswith("Did you mean: the apple in the oven")
+        # confirmed, the same goal is planned without asking the model again
+        again = _plan(srv, "sing me a song", kitchen, understood=out.understood)
+        assert len(srv.requests) == 1
+    assert isinstance(again, PlanResult) and again.teach  # the oven's door: taught first
+
+
+def test_a_thing_the_kitchen_does_not_hold_is_asked_about(kitchen):
+    with RecordedServer([Reply(_goal(["inside(apple, microwave)"]))]) as srv:
+        out = _plan(srv, "put the apple in the dishwasher", kitchen)
+    assert isinstance(out, Clarification) and "dishwasher" in out.question
+
+
+def test_a_known_class_absent_from_the_scene_is_refused_before_the_model_is_asked(kitchen):
+    with RecordedServer([Reply(_goal(["on(apple, plate)"]))]) as srv:
+        out = _plan(srv, "put the apple in the bowl", kitchen)
+        assert srv.requests == []
+    assert isinstance(out, Refusal) and out.kind == "no_object" and "there is no bowl here" in out.message()
+
+
+def test_turn_off_with_the_knob_already_off_does_nothing_and_says_so(kitchen):
+    with RecordedServer([Reply(_goal(["off(microwave)"]))]) as srv:
+        out = _plan(srv, "turn off the microwave", kitchen)
+        on = _plan(srv, "turn off the microwave", kitchen, facts=parse_goal("powered(microwave)"))
+    assert isinstance(out, Refusal) and out.kind == "already_done"
+    assert out.message() == "Nothing to do: that holds already: the microwave switched off."
+    assert isinstance(on, PlanResult) and [st.description for st in on.plan.subtasks] == ["switch off the microwave"]
+
+
+def test_a_malformed_answer_gets_one_repair_round(kitchen):
+    replies = [Reply('{"goal": [["inside(apple, fridge)"]]}'), Reply(_goal(["given(apple)"]))]
+    with RecordedServer(replies) as srv:
+        out = _plan(srv, "hand me the apple", kitchen)
+        repair = srv.requests[1]["messages"][-1]["content"]
+    assert "inside(apple, fridge) cannot be a goal in this scene" in repair
+    assert isinstance(out, PlanResult) and out.attempts == 2
+    assert [st.description for st in out.plan.subtasks] == ["hand the apple to the person"]
+
+
+def test_answers_that_cannot_be_a_goal_are_refused_with_the_reason(kitchen):
+    scene = kitchen.scene
+    with pytest.raises(PlanParseError, match="cannot both hold"):
+        read_understanding({"goal": [["door_open(microwave)", "door_closed(microwave)"]]}, scene)
+    with pytest.raises(PlanParseError, match="at most 4 stages"):
+        read_understanding({"goal": [["powered(oven)"]] * 5}, scene)
+    with pytest.raises(PlanParseError, match="refuse must be one of"):
+        read_understanding({"refuse": "because"}, scene)
+    assert {"holding(apple)", "off(oven)", "beside(apple, plate)"} <= set(facts(scene))
+    assert understanding_schema(scene)["anyOf"][1]["properties"]["refuse"]["enum"] == [
+        "not_a_request",
+        "no_skill",
+        "no_object",
+    ]
+
+
+def test_stages_read_in_words_and_the_end_state_keeps_what_no_later_stage_replaces():
+    stages = parse_stages([["on(apple, plate)", "door_open(oven)"], ["inside(apple, bowl)"]])
+    assert final_goal(stages) == parse_goal("door_open(oven) & inside(apple, bowl)")
+    assert stages_words(stages) == "first the apple on the plate, the oven's door open, then the apple in the bowl"
+    assert goal_words(parse_goal("inside(apple, microwave) & door_closed(microwave) & powered(microwave)")) == (
+        "the apple in the microwave, its door closed, it switched on"
+    )
+
+
+def test_a_remote_models_own_plan_is_checked_against_the_goal_it_states(kitchen):
+    from llmhrc.core import Plan
+    from llmhrc.planner.schema import plan_to_json
+    from llmhrc.planner.validate import PlanRejectedError
+    from llmhrc.skills.templates import SkillCall, expand
+
+    put = plan_to_json(Plan(expand([SkillCall("put", ("apple", "microwave"))], (), kitchen.scene).subtasks))
+    opened = plan_to_json(
+        Plan(expand([SkillCall("open", ("microwave",)), SkillCall("put", ("apple", "microwave"))]).subtasks)
+    )
+    goal = [["inside(apple, microwave)"]]
+    wrong = Reply(json.dumps({**put, "goal": goal}))  # reaches into the closed microwave
+    with RecordedServer([wrong, Reply(json.dumps({**opened, "goal": goal}))]) as srv:
+        planner = make_planner(srv.backend(), mode="motions", shots=0)
+        out = planner.plan("put the apple in the microwave", kitchen.scene, (), kitchen.open_doors)
+        repair = srv.requests[1]["messages"][-1]["content"]
+    assert "does not reach the goal it states" in repair and "door is closed" in repair
+    assert out.attempts == 2 and out.understood.goal == parse_goal("inside(apple, microwave)")
+    assert out.plan.goal == out.understood.goal and out.verdict.feasible
+    with RecordedServer([wrong]) as srv:
+        planner = make_planner(srv.backend(), mode="motions", shots=0)
+        with pytest.raises(PlanRejectedError, match="does not reach the goal it states"):
+            planner.plan("put the apple in the microwave", kitchen.scene, (), kitchen.open_doors)
