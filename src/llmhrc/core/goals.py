@@ -137,16 +137,12 @@ def _words(p: Predicate, prev: Predicate | None) -> str:
     }[p.name]()
 
 
-def _mentions(p: Predicate) -> set[str]:
-    return set(p.args)
-
-
 def goal_words(goal: Goal) -> str:
     """A goal in words: ``the apple in the microwave, its door closed, it switched on``."""
     parts: list[str] = []
     prev: Predicate | None = None
     for p in goal:
-        link = prev if prev is not None and p.args[0] in _mentions(prev) else None
+        link = prev if prev is not None and p.args[0] in prev.args else None
         parts.append(_words(p, link))
         prev = p
     return ", ".join(parts) if parts else "nothing"

@@ -246,11 +246,7 @@ class Planner:
                 first_problems = problems
             if attempt == 2 or not self.repair:
                 raise PlanRejectedError(problems, c.text)
-            messages = [
-                *messages,
-                {"role": "assistant", "content": c.text[:MAX_ANSWER_CHARS]},
-                {"role": "user", "content": repair_request(problems)},
-            ]
+            messages = with_repair(messages, c.text, repair_request(problems))
         raise AssertionError("unreachable")
 
     def _stated_goal(self, text: str, scene: Scene, problems: list[str]) -> Understood | None:
@@ -301,11 +297,7 @@ class Planner:
                     first_problems = problems
                 if attempt == 2 or not self.repair:
                     raise PlanRejectedError(problems, c.text)
-                messages = [
-                    *messages,
-                    {"role": "assistant", "content": c.text[:MAX_ANSWER_CHARS]},
-                    {"role": "user", "content": understanding_repair(problems)},
-                ]
+                messages = with_repair(messages, c.text, understanding_repair(problems))
             if isinstance(understood_or, Refusal):
                 return Refusal(understood_or.kind, understood_or.about, command, capabilities(scene, self.learned))
             understood = understood_or
@@ -387,6 +379,15 @@ class Planner:
                 calls.append(c)
             subtasks.append(SubTask(st.description, tuple(calls)))
         return Plan(tuple(subtasks), plan.goal), notes
+
+
+def with_repair(messages: list[Message], answer: str, request: str) -> list[Message]:
+    """The conversation for the repair round: the rejected answer (cut to ``MAX_ANSWER_CHARS``), then ``request``."""
+    return [
+        *messages,
+        {"role": "assistant", "content": answer[:MAX_ANSWER_CHARS]},
+        {"role": "user", "content": request},
+    ]
 
 
 def understanding_repair(problems: list[str]) -> str:

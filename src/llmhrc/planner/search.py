@@ -30,7 +30,7 @@ from llmhrc.core.errors import LlmhrcError
 from llmhrc.core.goals import Goal, Predicate, Stages, final_goal, format_goal
 from llmhrc.planner.feasibility import InfeasibleStepError, WorldState, apply_call
 from llmhrc.skills.learned import LearnedSkill
-from llmhrc.skills.templates import HOLDING, TEMPLATES, SkillCall, by_name_only
+from llmhrc.skills.templates import TEMPLATES, SkillCall, by_name_only
 
 MAX_STEPS = 8  # sub-task templates per stage
 TEACH_COST = 20  # a step that needs teaching costs as much as this many plain ones
@@ -249,4 +249,4 @@ def search(
     return Found(tuple(st.call for st in steps), plan, tuple(teach), expanded, time.perf_counter() - t0)
 
 
-__all__ = ["HOLDING", "Found", "NoPlanError", "search"]
+__all__ = ["Found", "NoPlanError", "search"]

@@ -127,23 +127,22 @@ def goal_conversations(train_file: Path) -> list[tuple[list[dict], str]]:
     from llmhrc.core.goals import parse_stages
     from llmhrc.core.jsonsafe import read_jsonl
     from llmhrc.evaluation.planning import paper_skills
+    from llmhrc.planner.examples import goal_answer
     from llmhrc.planner.planner import Planner
-    from llmhrc.planner.understanding import Refusal, Understood, answer_text
     from llmhrc.robot.sim.tasks import instance
 
     out = []
     for n, d in read_jsonl(train_file, what="the training split"):
         try:
             scene = instance(d["task"], int(d["seed"])).scene
-            if d.get("refusal"):
-                target: Understood | Refusal = Refusal(d["refusal"]["kind"], d["refusal"]["about"])
-            else:
-                target = Understood(parse_stages(d["stages"]))
+            if not d.get("refusal"):
+                parse_stages(d["stages"])  # a row whose facts do not read is an error here, not a target
+            answer = goal_answer(d)
         except (KeyError, TypeError, ValueError) as e:
             raise TrainingError(f"{train_file}:{n} is not a goal-mode example ({e}): regenerate the corpus") from None
         learned = list(paper_skills()) if d.get("learned") else []
         planner = Planner(backend=None, learned=learned, mode="goal")  # type: ignore[arg-type]
-        out.append((planner.messages(d.get("resolved", d["command"]), scene), answer_text(target)))
+        out.append((planner.messages(d.get("resolved", d["command"]), scene), answer))
     return out
 
 

@@ -13,7 +13,6 @@ model cannot name an object that is not there. ``read_understanding`` checks the
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -24,7 +23,6 @@ from llmhrc.core.goals import (
     PREDICATES,
     Goal,
     GoalSyntaxError,
-    Predicate,
     Stages,
     conflicts,
     final_goal,
@@ -197,13 +195,6 @@ def understanding_prompt(scene: Scene, learned: Iterable[LearnedSkill] = ()) -> 
     return "\n\n".join(parts)
 
 
-def understanding_to_json(u: Understood | Refusal) -> dict[str, Any]:
-    """The schema-shaped answer for ``u`` (a training target)."""
-    if isinstance(u, Refusal):
-        return {"refuse": u.kind, "about": u.about}
-    return u.to_json()
-
-
 def read_understanding(data: Any, scene: Scene, command: str = "") -> Understood | Refusal:
     """The typed understanding of a schema-shaped answer; a ``PlanParseError`` says what is off."""
     if not isinstance(data, dict):
@@ -230,7 +221,7 @@ def read_understanding(data: Any, scene: Scene, command: str = "") -> Understood
             goal = parse_goal(list(st))
         except GoalSyntaxError as e:
             raise PlanParseError(f"stage {k}: {e}") from None
-        bad = [str(p) for p in goal if _canonical(p) not in allowed]
+        bad = [str(p) for p in goal if str(p) not in allowed]
         if bad:
             raise PlanParseError(
                 f"stage {k}: {', '.join(bad)} cannot be a goal in this scene (its objects: {', '.join(scene.names())})"
@@ -241,11 +232,3 @@ def read_understanding(data: Any, scene: Scene, command: str = "") -> Understood
             raise PlanParseError(f"stage {k}: {a} and {b} cannot both hold")
         out.append(tuple(dict.fromkeys(goal)))
     return Understood(tuple(out))
-
-
-def _canonical(p: Predicate) -> str:
-    return str(p)
-
-
-def answer_text(u: Understood | Refusal) -> str:
-    return json.dumps(understanding_to_json(u), separators=(",", ":"))
