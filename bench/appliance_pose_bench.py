@@ -39,11 +39,12 @@ import numpy as np
 from llmhrc.core.catalog import APPLIANCES, Kind, kind_of
 from llmhrc.perception import pipeline
 from llmhrc.perception.detectors import make_detector
-from llmhrc.perception.pipeline import LabelTracker, perceive_frame
+from llmhrc.perception.pipeline import perceive_frame
+from llmhrc.perception.tracking import LabelTracker, merge_scan
 from llmhrc.robot.sim.robot import SimHSR
 from llmhrc.robot.sim.tasks import TASKS
 from llmhrc.robot.sim.truth import true_scene
-from llmhrc.runtime.perceive import SCAN_DISTANCE, SCAN_HEIGHT, SCAN_OFFSETS, merge_scan
+from llmhrc.runtime.perceive import SCAN_DISTANCE, SCAN_HEIGHT, SCAN_OFFSETS
 
 POS_TARGET = 0.015
 YAW_TARGET = 0.03

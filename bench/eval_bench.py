@@ -1,11 +1,12 @@
 """Task-suite benchmark: the whole `llmhrc eval` on this machine, timed.
 
-`python bench/eval_bench.py [--trials 23] [--workers 2] [--out bench/results/eval.json] [--report out/eval_bench]`.
-Runs what `llmhrc eval --trials N --workers W` runs (the paper's seven tasks × N seeds, plus
-Table II's basic-library trials; teaching, one embedded llama-server, YOLO perception) and writes
-the wall time, the rates of both tables and the per-trial times per task. The acceptance target
-is the paper's 161 trials (N = 23) in ≤ 25 min on 2 cores; with a smaller N the JSON also holds
-the full run's time extrapolated from the measured per-trial times.
+`python bench/eval_bench.py [--trials 23] [--workers 2] [--mode skills] [--out bench/results/eval.json]`.
+Runs what `llmhrc eval --mode M --trials N --workers W` runs (skills mode by default, as
+`bench/results/eval.json` was measured; `llmhrc eval` itself defaults to goal mode): the paper's
+seven tasks × N seeds, plus Table II's basic-library trials (teaching, one embedded llama-server,
+YOLO perception), and writes the wall time, the rates of both tables and the per-trial times
+per task. The acceptance target is the paper's 161 trials (N = 23) in ≤ 25 min on 2 cores; with
+a smaller N the JSON also holds the full run's time extrapolated from the measured per-trial times.
 """
 
 from __future__ import annotations
@@ -60,11 +61,13 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--detector", default="yolo")
     ap.add_argument("--threads", type=int, default=1, help="llama-server threads")
+    ap.add_argument("--mode", default="skills", help="the planner's mode, as `llmhrc eval --mode` (eval.json: skills)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/eval.json"))
     ap.add_argument("--report", type=Path, default=Path("out/eval_bench"), help="folder for report.md etc.")
     args = ap.parse_args()
 
-    config = EvalConfig(trials=args.trials, workers=args.workers, settings=TrialSettings(detector=args.detector))
+    settings = TrialSettings(detector=args.detector, mode=args.mode)
+    config = EvalConfig(trials=args.trials, workers=args.workers, settings=settings)
     done = [0]
     t0 = time.perf_counter()
 

@@ -26,12 +26,13 @@ import time
 from pathlib import Path
 
 from llmhrc.core.goals import parse_stages, stages_words
-from llmhrc.evaluation.planning import evaluate_case, load_commands, paper_skills, summarise
+from llmhrc.evaluation.planning import evaluate_case, load_commands, summarise
 from llmhrc.planner.backends import EmbeddedBackend, EmbeddedConfig
 from llmhrc.planner.confirm import SIMILARITY_MIN, similarity
 from llmhrc.planner.defaults import make_planner
 from llmhrc.planner.search import search
 from llmhrc.robot.sim.tasks import instance
+from llmhrc.skills.paper import paper_skills
 
 DATA = Path(__file__).resolve().parents[1] / "src" / "llmhrc" / "planner" / "data"
 

@@ -23,7 +23,8 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from schemathesis import GenerationMode  # noqa: E402
 
 from conftest import uvicorn_thread  # noqa: E402
-from llmhrc.runtime.session import Session, SessionConfig  # noqa: E402
+from llmhrc.runtime.session import Session  # noqa: E402
+from llmhrc.runtime.setup import SessionConfig  # noqa: E402
 from llmhrc.ui import create_app  # noqa: E402
 
 TOKEN = "fuzz-test-token-0123456789"

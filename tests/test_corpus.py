@@ -4,12 +4,12 @@ import json
 
 import pytest
 
-from llmhrc.cli_planner import shipped_heldout
+from llmhrc.cli.planner import shipped_heldout
 from llmhrc.core.catalog import NOUNS
 from llmhrc.core.goals import parse_goal
 from llmhrc.evaluation.baseline import RetrievalBaseline
 from llmhrc.evaluation.corpus import HELDOUT_SEEDS, TRAIN_SEEDS, generate, templates_of, write
-from llmhrc.evaluation.planning import default_skills, load_commands
+from llmhrc.evaluation.planning import load_commands
 from llmhrc.evaluation.refusals import mixed
 from llmhrc.planner.ambiguity import mentioned
 from llmhrc.planner.examples import ExampleBank, parse_skill_call, shipped_examples
@@ -18,9 +18,10 @@ from llmhrc.planner.schema import plan_from_json
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills import library_with
 from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.paper import paper_skills_file
 from llmhrc.skills.templates import SkillCall, expand
 
-LEARNED = load_skill_declarations(default_skills())
+LEARNED = load_skill_declarations(paper_skills_file())
 
 
 @pytest.fixture(scope="module")

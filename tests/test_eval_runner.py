@@ -122,7 +122,7 @@ def test_eval_rejects_bad_options_before_running_anything(args, message):
     import typer
     from typer.testing import CliRunner
 
-    from llmhrc.cli_eval import eval_command
+    from llmhrc.cli.evaluate import eval_command
 
     app = typer.Typer()
     app.command()(eval_command)

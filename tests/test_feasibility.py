@@ -4,16 +4,16 @@ import pytest
 
 from llmhrc.core import MotionCall, Plan, SubTask
 from llmhrc.core.goals import GoalSyntaxError, Predicate, parse_goal
-from llmhrc.evaluation.planning import default_skills
 from llmhrc.planner.code import parse_code
 from llmhrc.planner.feasibility import check
 from llmhrc.robot.sim.tasks import TASKS, instance
 from llmhrc.skills import library_with
 from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.paper import paper_skills_file
 from llmhrc.skills.templates import paper_plan
 
 ZERO_SHOT = [t.id for t in TASKS.values() if not t.needs_hrc]
-PAPER_SKILLS = load_skill_declarations(default_skills())
+PAPER_SKILLS = load_skill_declarations(paper_skills_file())
 
 
 def _paper_plan(task_id: str, seed: int = 0):

@@ -165,14 +165,6 @@ def test_the_weld_fallback_is_off_by_default_and_holds_when_switched_on(robot_ap
     )
 
 
-def test_a_head_scan_returns_one_frame_per_pan_angle_looking_different_ways():
-    with SimHSR(kitchen.generate(0)) as robot:
-        frames = robot.head_scan((-40.0, 0.0, 40.0))
-    assert len(frames) == 3
-    axes = [f.T_cw[:3, 2] for f in frames]  # optical axes
-    assert axes[0][1] < axes[1][1] < axes[2][1]  # panning from right to left
-
-
 def test_a_spot_in_a_turned_box_stays_inside_its_walls_with_a_margin_for_its_pose():
     from llmhrc.core.catalog import CONTAINERS
     from llmhrc.robot.targets import SPOT_MARGIN, free_spot
@@ -188,3 +180,19 @@ def test_a_spot_in_a_turned_box_stays_inside_its_walls_with_a_margin_for_its_pos
     assert abs(local[0]) <= k.radius_x - 0.04 - SPOT_MARGIN + 1e-9 and abs(local[1]) <= k.radius_y - 0.04 - SPOT_MARGIN
     assert local[1] < -0.05  # the far end from the bottle, along the box's own long side
     assert top == pytest.approx(0.83 + 0.11)
+
+
+def test_an_object_in_a_bowl_or_box_is_grasped_over_the_rim_or_refused_with_the_reason():
+    from llmhrc.core.catalog import CONTAINERS, TABLE_HEIGHT
+    from llmhrc.robot.targets import RIM_CLEARANCE, resolve
+
+    bowl = SceneObject("bowl", "bowl", (1.1, 0.0, TABLE_HEIGHT + 0.03), (0.16, 0.16, 0.06))
+    apple = SceneObject("apple", "apple", (1.1, 0.0, TABLE_HEIGHT + 0.008 + 0.033), (0.074, 0.074, 0.066))
+    with pytest.raises(InvalidArgumentError, match="sits in the bowl below its rim"):
+        resolve("apple", Scene((bowl, apple)), held=None, workspace_yaw=0.0)
+    box = SceneObject("storage_box", "storage_box", (1.1, 0.5, TABLE_HEIGHT + 0.05), (0.26, 0.32, 0.10))
+    bottle = SceneObject("bottle1", "bottle", (1.1, 0.5, TABLE_HEIGHT + 0.008 + 0.11), (0.064, 0.064, 0.22))
+    grasp = resolve("bottle1", Scene((box, bottle)), held=None, workspace_yaw=0.0).pose.p
+    assert grasp[2] >= TABLE_HEIGHT + CONTAINERS["storage_box"].height + RIM_CLEARANCE - 1e-9  # over the wall
+    beside = SceneObject("bottle1", "bottle", (1.1, 0.9, TABLE_HEIGHT + 0.11), (0.064, 0.064, 0.22))
+    assert resolve("bottle1", Scene((box, beside)), held=None, workspace_yaw=0.0).pose.p[2] == beside.position[2]

@@ -15,7 +15,8 @@ from llmhrc.perception.detectors import make_detector
 from llmhrc.perception.detectors.segmentation import SegmentationDetector
 from llmhrc.perception.labelling import lateral
 from llmhrc.perception.metrics import MAP50, mean_ap
-from llmhrc.perception.pipeline import LabelTracker, perceive_frame, place
+from llmhrc.perception.pipeline import perceive_frame, place
+from llmhrc.perception.tracking import LabelTracker
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimHSR
 from llmhrc.robot.sim.truth import true_scene
@@ -180,7 +181,8 @@ def _pose_errors(scene, truth, names):
 
 def test_the_box_model_matches_the_kitchen_an_appliance_is_built_from():
     from llmhrc.core.catalog import APPLIANCES
-    from llmhrc.perception.geometry import appliance_model, body_view, model_residuals
+    from llmhrc.perception.appliance_fit import body_view
+    from llmhrc.perception.appliance_model import appliance_model, model_residuals
 
     # the model mirrors the catalog as kitchen.py builds it: at the true pose and door angle its
     # faces explain the depth points of body and door, and (its cylinders as boxes, the knob's

@@ -6,7 +6,6 @@ import socket
 import pytest
 
 from llmhrc.core import MotionCall, Plan, SubTask, UnknownObjectError
-from llmhrc.evaluation.planning import default_skills
 from llmhrc.planner.ambiguity import Clarification
 from llmhrc.planner.backends import (
     EmbeddedConfig,
@@ -23,6 +22,7 @@ from llmhrc.planner.schema import plan_to_json
 from llmhrc.planner.validate import PlanRejectedError
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills.learned import load_skill_declarations
+from llmhrc.skills.paper import paper_skills_file
 from llmhrc.skills.templates import paper_plan
 
 
@@ -151,7 +151,7 @@ def test_a_command_naming_an_object_the_scene_lacks_fails_before_asking(warm):
 
 def test_a_learned_skill_is_offered_and_a_synonym_snaps_to_the_librarys_name():
     inst = instance("roast_apple", 0)
-    skills = load_skill_declarations(default_skills())
+    skills = load_skill_declarations(paper_skills_file())
     plan = Plan((SubTask("close the oven", (MotionCall("dmp_publish", ("close_oven_handle",)),)),))
     with RecordedServer([Reply(_answer(plan))]) as srv:
         r = _planner(srv, learned=skills).plan("close the oven", inst.scene)

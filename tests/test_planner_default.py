@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from llmhrc.cli_planner import shipped_heldout
+from llmhrc.cli.planner import shipped_heldout
 from llmhrc.evaluation.planning import evaluate_case, load_commands
 from llmhrc.planner.ambiguity import Clarification, with_choice
 from llmhrc.planner.backends import EmbeddedBackend, EmbeddedConfig

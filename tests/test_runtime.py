@@ -11,6 +11,7 @@ import pytest
 from llmhrc.core import Failure, MotionCall, Plan, SubTask
 from llmhrc.perception.detectors import make_detector
 from llmhrc.perception.pipeline import to_scene
+from llmhrc.perception.tracking import carry_labels
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimHSR
 from llmhrc.robot.sim.tasks import TASKS
@@ -18,7 +19,7 @@ from llmhrc.robot.sim.truth import true_scene
 from llmhrc.runtime.control import RunControl, StoppedError
 from llmhrc.runtime.events import EventBus, EventKind, RunLog, read_run_log
 from llmhrc.runtime.executor import Executor, reach_target
-from llmhrc.runtime.perceive import ScanPerceiver, TruthPerceiver, carry_labels
+from llmhrc.runtime.perceive import ScanPerceiver, TruthPerceiver
 from llmhrc.skills.templates import paper_plan
 
 # --- events -----------------------------------------------------------------------------------
@@ -322,3 +323,37 @@ def test_the_executor_tells_the_perceiver_where_it_put_what_it_carried():
     assert np.linalg.norm(table[:2] - box[:2]) > 0.2  # it was taken from the table …
     assert min(np.linalg.norm(now - o.p) for o in truth.of_class("bottle")) < 0.03  # … and is known in the box
     assert np.linalg.norm(now[:2] - box[:2]) < 0.1
+
+
+class _Without:
+    """A robot without some of the simulator's optional abilities (``robot/abilities.py``)."""
+
+    def __init__(self, robot, *missing):
+        self._robot, self._missing = robot, set(missing)
+
+    def __getattr__(self, name):
+        if name in self._missing:
+            raise AttributeError(name)
+        return getattr(self._robot, name)
+
+
+def test_a_robot_without_an_optional_ability_gets_a_clear_refusal_not_a_crash():
+    from llmhrc.robot.abilities import HandsOver, HoldsStill, KnowsGrasp, PlansReach, Servoing, SetsDown
+
+    pick = [MotionCall("move_to_position", ("apple",)), MotionCall("gripper_control", ("close_low",))]
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as sim:
+        assert all(isinstance(sim, a) for a in (HandsOver, HoldsStill, KnowsGrasp, PlansReach, Servoing, SetsDown))
+        bare = _Without(sim, "table_area", "table_place_pose", "handover_pose")
+        assert not isinstance(bare, SetsDown) and not isinstance(bare, HandsOver) and isinstance(bare, KnowsGrasp)
+        for target, why in (("table", "cannot find a free spot on the table"), ("person", "no pose to hand")):
+            plan = Plan((SubTask("move the apple", (*pick, MotionCall("move_to_position", (target,)))),))
+            out = Executor(bare, TruthPerceiver(lambda: true_scene(sim.world))).run(plan)
+            assert out.status == "needs_help" and out.failed_at == (0, 2) and why in out.detail
+            sim.gripper_control("open")
+
+
+def test_truth_perception_on_a_robot_that_is_not_the_simulator_says_what_to_use_instead():
+    from llmhrc.core import LlmhrcError
+
+    with pytest.raises(LlmhrcError, match="perceive with a detector"):
+        TruthPerceiver().scene(object())

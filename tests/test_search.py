@@ -8,10 +8,10 @@ import pytest
 
 from llmhrc.core import Scene
 from llmhrc.core.goals import parse_goal, parse_stages
-from llmhrc.evaluation.planning import paper_skills
 from llmhrc.planner.feasibility import WorldState, check
 from llmhrc.planner.search import NoPlanError, search
 from llmhrc.robot.sim.tasks import instance
+from llmhrc.skills.paper import paper_skills
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,8 @@ from llmhrc.planner.schema import plan_to_json
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.runtime.events import EventKind, read_run_log
 from llmhrc.runtime.perceive import ScanPerceiver
-from llmhrc.runtime.session import PlanEditError, Session, SessionConfig, SessionError
+from llmhrc.runtime.session import PlanEditError, Session
+from llmhrc.runtime.setup import SessionConfig, SessionError
 from llmhrc.skills.dmp_library import DMPLibrary
 from llmhrc.skills.templates import paper_plan
 
@@ -183,7 +184,7 @@ def test_closing_the_browser_mid_teach_keeps_the_library_and_the_robot_still(tmp
         assert discarded and "browser disconnected" in discarded[0].data["reason"]
         assert "unchanged" in discarded[0].data["reason"]
         with DMPLibrary.open(tmp_path / "lib.sqlite") as lib:
-            assert lib.names() == []
+            assert not list(lib.names())
         assert _still(s)
 
 
@@ -272,3 +273,155 @@ def test_llmhrc_run_shows_the_refusal_and_exits_1(tmp_path):
     doc = json.loads(res.stdout.strip().splitlines()[-1])
     assert doc["final"] == "refused" and doc["refusal"]["about"] == "water"
     assert "refused" in res.output and "no skill of this robot does 'water'" in res.output
+
+
+def test_a_live_run_hands_the_executor_the_whole_plan_and_reads_the_library_once(tmp_path, monkeypatch):
+    # Algorithm 2's keep-clear paths see every later sub-task only if the executor gets the whole plan;
+    # the taught skills are read (each DMP decoded) once per run, not per sub-task or request
+    from llmhrc.core import Pose
+    from llmhrc.core.goals import parse_goal
+    from llmhrc.dmp import CartesianDMP, PoseTrajectory
+    from llmhrc.runtime.executor import Executor
+    from llmhrc.skills.dmp_library import StoredSkill
+
+    t = np.linspace(0.0, 1.0, 50)
+    demo = PoseTrajectory(t, np.stack([t * 0.2, t * 0.0, t * 0.1], axis=1), np.tile([0.0, 1.0, 0.0, 0.0], (50, 1)))
+    with DMPLibrary.open(tmp_path / "lib.sqlite") as lib:
+        for name in ("wipe_plate", "open_oven_handle"):
+            fitted = CartesianDMP(n_basis=15).fit_trajectory(demo)
+            lib.save(
+                StoredSkill(name, f"{name} as taught", "plate", fitted, demo, Pose((1.0, 0.0, 0.8)), parse_goal(""))
+            )
+    opened, decoded, runs = [], [], []
+    real_open, real_decode, real_run = DMPLibrary.open.__func__, DMPLibrary._from_row, Executor.run
+
+    def counted_open(cls, *a, **k):
+        opened.append(a)
+        return real_open(cls, *a, **k)
+
+    def counted_decode(self, row):
+        decoded.append(row[0])
+        return real_decode(self, row)
+
+    def counted_run(self, plan, **k):
+        runs.append((len(plan.subtasks), k.get("start")))
+        return real_run(self, plan, **k)
+
+    monkeypatch.setattr(DMPLibrary, "open", classmethod(counted_open))
+    monkeypatch.setattr(DMPLibrary, "_from_row", counted_decode)
+    monkeypatch.setattr(Executor, "run", counted_run)
+    with RecordedServer([Reply(_answer("warm_up_apple"))]) as srv, _session(tmp_path, srv, auto_run=True) as s:
+        s.submit("warm up the apple")
+        assert s.wait(180) == "done", s.status()["reason"]
+        for _ in range(3):  # the supervisor's skill list, asked during a run
+            assert {k.name for k in s.taught_skills()} == {"wipe_plate", "open_oven_handle"}
+    assert runs == [(4, (0, 0))]  # one executor run over all four sub-tasks
+    assert len(opened) == 1  # the session's own connection
+    assert sorted(decoded) == ["open_oven_handle", "wipe_plate"]  # each DMP decoded once
+
+
+def test_an_obstacle_is_put_down_off_a_later_sub_tasks_path_under_the_session(tmp_path):
+    # a cup stands in front of the apple; a bowl stands where the cup would go if only the first
+    # sub-task's paths were kept clear (what the Session once handed the executor)
+    import dataclasses
+
+    from llmhrc.perception.obstacles import free_place, in_triangle
+    from llmhrc.robot.sim import kitchen
+    from llmhrc.robot.sim.robot import SimHSR
+    from llmhrc.robot.sim.truth import true_scene
+    from llmhrc.runtime.setup import SimTaskWorld
+
+    spec = kitchen.generate(4, required=("apple", "plate"), distractor_p=0.0)
+    apple = spec.objects["apple"]
+    spec = dataclasses.replace(spec, objects={**spec.objects, "cup": kitchen.Placement("cup", apple.x - 0.14, apple.y)})
+
+    def path(robot, scene, name):
+        return np.array(robot.reach_base(name, scene)[:2]), scene.get(name.split("_")[0]).p[:2]
+
+    with SimHSR(spec) as probe:
+        scene = true_scene(probe.world)
+        first_only = [path(probe, scene, n) for n in ("apple", "plate_above")]
+        spot = free_place(scene, scene.get("cup"), probe.table_area(), first_only)
+    spec = dataclasses.replace(
+        spec, objects={**spec.objects, "bowl": kitchen.Placement("bowl", spot[0] + 0.3, spot[1])}
+    )
+    answer = json.dumps({"goal": [["on(apple, plate)"], ["inside(cup, bowl)"]]})
+    cfg = SessionConfig(task=None, detector="truth", library=tmp_path / "lib.sqlite", runs_dir=tmp_path, auto_run=True)
+    with RecordedServer([Reply(answer)]) as srv, SimHSR(spec) as robot:
+        bowl_path = path(robot, true_scene(robot.world), "bowl_inside")
+        assert in_triangle(np.array(spot), *bowl_path)  # the staged scene: that spot blocks the bowl
+        planner = make_planner(srv.backend(), mode="goal", shots=0)
+        with Session(cfg, planner=planner, robot=robot, world=SimTaskWorld(robot, None)) as s:
+            s.submit("put the apple on the plate, then put the cup in the bowl")
+            s.wait(300)
+            moved = [e for e in s.bus.history() if e.kind is EventKind.STEP_SUCCEEDED and e.data.get("removal")]
+    put = next(e.data["text"] for e in moved if e.data["text"].startswith("move_to_position(table at"))
+    x, y = (float(v) for v in put[len("move_to_position(table at ") : -1].split(","))
+    assert (x, y) != (round(spot[0], 2), round(spot[1], 2))
+    assert not in_triangle(np.array([x, y]), *bowl_path)  # the cup was put down off the bowl's path
+
+
+class _ProtocolOnly:
+    """A robot with the basic library, its lifecycle and stopping, and none of the other abilities."""
+
+    def __init__(self, sim):
+        self._sim = sim
+        for name in ("move_to_position", "gripper_control", "base_cycle_move", "close_move", "rotate_waist"):
+            setattr(self, name, getattr(sim, name))
+        for name in ("look_at", "follow", "end_effector_pose", "base_pose", "camera_frame", "close"):
+            setattr(self, name, getattr(sim, name))
+        for name in ("stop_event", "on_tick", "stop_observed_at", "emergency_stop", "reset_stop"):  # Stoppable
+            setattr(self, name, getattr(sim, name))
+
+    @property
+    def time(self):
+        return self._sim.time
+
+
+def test_a_robot_without_servoing_is_not_taught_and_says_why(tmp_path):
+    from llmhrc.robot.abilities import Servoing, Snapshots
+    from llmhrc.robot.base import Robot
+    from llmhrc.runtime.setup import SimTaskWorld, sim_robot
+
+    cfg = SessionConfig(
+        task="open_oven",
+        detector="truth",
+        library=tmp_path / "lib.sqlite",
+        runs_dir=tmp_path,
+        auto_run=True,
+        render_hz=1.0,
+    )
+    sim = sim_robot(cfg)
+    robot = _ProtocolOnly(sim)
+    assert isinstance(robot, Robot) and not isinstance(robot, Servoing | Snapshots)
+    with (
+        RecordedServer([Reply(_answer("open_oven"))]) as srv,
+        Session(cfg, planner=_planner(srv), robot=robot, world=SimTaskWorld(sim, "open_oven")) as s,
+    ):
+        s.submit("open the oven")
+        assert s.wait(120) == "needs_help"
+        discarded = next(e for e in s.bus.history() if e.kind is EventKind.TEACH_DISCARDED)
+        assert "does not servo" in discarded.data["reason"] and "library is unchanged" in discarded.data["reason"]
+        assert EventKind.TAUGHT not in _kinds(s) and EventKind.TASK_DONE not in _kinds(s)
+    with DMPLibrary.open(tmp_path / "lib.sqlite") as lib:
+        assert not list(lib.names())
+
+
+def test_a_session_refuses_a_robot_it_cannot_stop(tmp_path):
+    from llmhrc.runtime.setup import SimTaskWorld, sim_robot
+
+    cfg = SessionConfig(task="open_oven", detector="truth", library=tmp_path / "lib.sqlite", runs_dir=tmp_path)
+    sim = sim_robot(cfg)
+    robot = _ProtocolOnly(sim)
+    del robot.stop_event
+    with pytest.raises(SessionError, match="cannot be stopped"):
+        Session(cfg, planner=None, robot=robot, world=SimTaskWorld(sim, "open_oven"))
+    sim.close()
+
+
+def test_the_scripted_demonstrator_refuses_a_robot_that_is_not_the_simulator():
+    from llmhrc.runtime.teach import TEACH_TASKS, make_demonstrator
+    from llmhrc.teleop.recorder import DemonstrationError
+
+    with pytest.raises(DemonstrationError, match="simulator only"):
+        make_demonstrator("scripted", object(), next(iter(TEACH_TASKS.values())), 0, 25.0)

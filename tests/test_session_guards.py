@@ -21,7 +21,8 @@ from llmhrc.planner.defaults import make_planner
 from llmhrc.planner.schema import plan_to_json
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.runtime.events import EventKind
-from llmhrc.runtime.session import Session, SessionConfig, SessionError, TeachSaveError
+from llmhrc.runtime.session import Session, TeachSaveError
+from llmhrc.runtime.setup import SessionConfig, SessionError
 from llmhrc.skills.dmp_library import DMPLibrary
 from llmhrc.skills.templates import paper_plan
 

@@ -3,13 +3,13 @@
 import pytest
 
 from llmhrc.core.goals import Predicate
-from llmhrc.evaluation.planning import default_skills
 from llmhrc.planner.feasibility import check
 from llmhrc.robot.sim.tasks import TASKS, instance
 from llmhrc.skills.learned import LearnedSkill, load_skill_declarations
+from llmhrc.skills.paper import paper_skills_file
 from llmhrc.skills.templates import SkillCall, by_name_only, expand, paper_plan, paper_skill_calls
 
-PAPER_SKILLS = load_skill_declarations(default_skills())
+PAPER_SKILLS = load_skill_declarations(paper_skills_file())
 
 
 @pytest.mark.parametrize("task_id", list(TASKS))

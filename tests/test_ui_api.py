@@ -20,7 +20,8 @@ from starlette.websockets import WebSocketDisconnect
 from llmhrc.core import Pose
 from llmhrc.dmp import CartesianDMP, PoseTrajectory
 from llmhrc.runtime.events import EventBus, EventKind
-from llmhrc.runtime.session import PlanEditError, SessionError
+from llmhrc.runtime.session import PlanEditError
+from llmhrc.runtime.setup import SessionError
 from llmhrc.skills.dmp_library import DMPLibrary, StoredSkill
 from llmhrc.teleop.devices import parse_message
 from llmhrc.ui import create_app
@@ -53,7 +54,7 @@ class FakeSession:
         self.state = "review"
         self.frame: bytes | None = None
         self.library = DMPLibrary.open(library)
-        self.library.close()  # only its path is used, as the app opens its own connection per request
+        self.library.close()  # the fake reads it afresh on each request (the Session keeps a snapshot)
 
     def _record(self, name: str, *args: Any) -> None:
         self.calls.append((name, args))
@@ -124,6 +125,10 @@ class FakeSession:
     def camera_jpeg(self) -> bytes | None:
         self._record("camera_jpeg")
         return self.frame
+
+    def taught_skills(self) -> list[StoredSkill]:
+        with DMPLibrary.open(self.library.path, readonly=True) as lib:
+            return lib.skills()
 
     def moved(self) -> list[str]:
         """The names of the session's methods that were called."""

@@ -24,7 +24,8 @@ if not CHROMIUM.is_file():
     pytest.skip("no /usr/bin/chromium: install Debian's chromium (apt-get install chromium)", allow_module_level=True)
 
 from conftest import uvicorn_thread  # noqa: E402
-from llmhrc.runtime.session import Session, SessionConfig  # noqa: E402
+from llmhrc.runtime.session import Session  # noqa: E402
+from llmhrc.runtime.setup import SessionConfig  # noqa: E402
 from llmhrc.ui import create_app  # noqa: E402
 
 expect = sync_api.expect

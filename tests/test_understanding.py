@@ -12,7 +12,7 @@ from llmhrc.core.goals import final_goal, goal_words, parse_goal, parse_stages, 
 from llmhrc.planner.ambiguity import Clarification
 from llmhrc.planner.backends import RecordedServer, Reply
 from llmhrc.planner.code import PlanParseError
-from llmhrc.planner.confirm import CONFIRM, YES
+from llmhrc.planner.confirm import CONFIRM, YES, unknown_actions, unknown_nouns
 from llmhrc.planner.defaults import make_planner
 from llmhrc.planner.planner import PlanResult
 from llmhrc.planner.understanding import Refusal, facts, read_understanding, understanding_schema
@@ -75,6 +75,27 @@ def test_a_thing_the_kitchen_does_not_hold_is_asked_about(kitchen):
     with RecordedServer([Reply(_goal(["inside(apple, microwave)"]))]) as srv:
         out = _plan(srv, "put the apple in the dishwasher", kitchen)
     assert isinstance(out, Clarification) and "dishwasher" in out.question
+
+
+def test_a_verb_no_skill_does_is_asked_about_even_when_the_model_plans_it(kitchen):
+    with RecordedServer([Reply(_goal(["holding(apple)"]))]) as srv:
+        out = _plan(srv, "break the apple", kitchen)
+    assert isinstance(out, Clarification) and out.cls == CONFIRM
+    assert "asks to break, which none of my skills does" in out.question
+    # what the robot does, in people's words, and a taught skill's action, are not doubted
+    scene = kitchen.scene
+    assert unknown_actions("please carry the apple to the plate, then could you shut the microwave", scene) == []
+    assert unknown_actions("I want the apple on the plate", scene) == []
+    assert unknown_actions("wipe the plate", scene) == ["wipe"]
+    assert unknown_actions("wipe the plate", scene, taught=["wipe"]) == []
+
+
+def test_after_that_is_a_clause_not_a_thing_to_ask_about(kitchen):
+    # "after that can you put …": "can" follows "that" as a clause's verb; "that can" names a can
+    scene = kitchen.scene
+    assert unknown_nouns("put the apple on the plate, after that can you hand me cup1", scene) == []
+    assert unknown_nouns("move the apple to the plate, after that give it to me", scene) == []
+    assert unknown_nouns("put that can in the microwave", scene) == ["can"]
 
 
 def test_a_known_class_absent_from_the_scene_is_refused_before_the_model_is_asked(kitchen):

@@ -1,5 +1,6 @@
 """Plain types shared by every layer: poses, scenes, motion calls, results, errors."""
 
+from llmhrc.core.camera import CameraFrame
 from llmhrc.core.errors import (
     InvalidArgumentError,
     LlmhrcError,
@@ -12,6 +13,7 @@ from llmhrc.core.results import Failure, MotionResult
 from llmhrc.core.scene import Scene, SceneObject, TargetName
 
 __all__ = [
+    "CameraFrame",
     "Failure",
     "InvalidArgumentError",
     "LlmhrcError",

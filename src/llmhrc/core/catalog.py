@@ -66,11 +66,6 @@ class Appliance:
     handle_standoff: float = HANDLE_STANDOFF
 
     @property
-    def door_left(self) -> float:
-        """y of the door's hinge-side edge (vertical hinge) or its left edge (bottom hinge)."""
-        return self.width / 2.0
-
-    @property
     def cavity(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
         """Inner (x, y, z) ranges of the cavity behind the door."""
         w = self.wall

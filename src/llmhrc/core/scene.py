@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,6 +86,12 @@ class Scene:
         for o in self.objects:
             out[o.cls] = out.get(o.cls, 0) + 1
         return out
+
+    @staticmethod
+    def of_labels(names: Iterable[str]) -> Scene:
+        """A scene of labels only, each of the class its label names, at no place and of no size: all that
+        a prompt or an answer's schema reads (a corpus row's ``objects``), never what a motion is planned on."""
+        return Scene(tuple(SceneObject(n, class_of_label(n), (0.0, 0.0, 0.0)) for n in names))
 
 
 _LABEL = re.compile(r"^(?P<cls>[a-z_]+?)(?P<idx>\d+)?$")

@@ -115,11 +115,6 @@ def align_hemisphere(q: Array) -> Array:
     return q * sign[:, None]
 
 
-def angular_velocity(t: Array, q: Array) -> Array:
-    """World-frame angular velocity (n, 3) of a quaternion sequence: central differences, one-sided at the ends."""
-    return quat_to_rotvec(_velocity_products(q)) / _velocity_spans(t)[:, None]
-
-
 def _velocity_products(q: Array) -> Array:
     later = np.concatenate([q[1:2], q[2:], q[-1:]])
     earlier = np.concatenate([q[:1], q[:-2], q[-2:-1]])

@@ -52,9 +52,9 @@ def score_baseline(baseline: RetrievalBaseline, heldout: str | Path) -> dict:
     import time
 
     from llmhrc.core.goals import parse_goal
-    from llmhrc.evaluation.planning import paper_skills
     from llmhrc.planner.feasibility import check
     from llmhrc.robot.sim.tasks import TASKS, instance
+    from llmhrc.skills.paper import paper_skills
     from llmhrc.skills.templates import expand
 
     learned = paper_skills()

@@ -162,6 +162,7 @@ class Example:
     split: str = "train"
     stages: list[list[str]] = field(default_factory=list)
     start: list[str] = field(default_factory=list)
+    objects: list[str] = field(default_factory=list)  # the scene's labels, in its order (what a prompt lists)
 
     def to_json(self, with_plan: bool = True) -> str:
         d = asdict(self)
@@ -414,6 +415,7 @@ def generate(
             split="heldout" if heldout else "train",
             stages=[[str(p) for p in st] for st in stages],
             start=[str(p) for p in start],
+            objects=inst.scene.names(),
         )
 
 

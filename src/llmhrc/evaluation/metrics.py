@@ -70,10 +70,6 @@ def failure_counts(records: Iterable[TrialRecord]) -> Counter[str]:
     return Counter(r.failure for r in records if not r.success and r.failure)
 
 
-def failures_by_group(records: Iterable[TrialRecord]) -> dict[Group, Counter[str]]:
-    return {g: failure_counts(rs) for g, rs in by_group(records).items()}
-
-
 FAILURE_ORDER = tuple(f.value for f in TrialFailure)
 
 

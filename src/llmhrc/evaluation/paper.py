@@ -66,7 +66,6 @@ PAPER_TABLE_II: tuple[PaperRow, ...] = (
 )
 
 # the task ids that need taught skills in the paper (its "(HRC)" rows)
-HRC_TASKS = frozenset(r.task for r in PAPER_TABLE_I if r.hrc)
 # the tasks Table II also runs with the basic library only
 WITHOUT_HRC_TASKS = tuple(r.task for r in PAPER_TABLE_II if not r.hrc)
 

@@ -17,7 +17,6 @@ import statistics
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field, replace
-from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -42,7 +41,7 @@ from llmhrc.planner.planner import Planner
 from llmhrc.planner.understanding import Refusal
 from llmhrc.planner.validate import PlanRejectedError
 from llmhrc.robot.sim.tasks import TASKS, instance
-from llmhrc.skills.learned import LearnedSkill, load_skill_declarations
+from llmhrc.skills.paper import paper_skills
 
 ASK = "ask"
 
@@ -52,24 +51,13 @@ def default_commands() -> Path:
     return Path(str(resources.files("llmhrc.planner") / "data" / "paper_commands.jsonl"))
 
 
-def default_skills() -> Path:
-    """Declarations of the paper's taught skills (what each one does), for planning with HRC."""
-    return Path(str(resources.files("llmhrc.planner") / "data" / "paper_skills.json"))
-
-
-@cache
-def paper_skills() -> tuple[LearnedSkill, ...]:
-    """The paper's taught skills, read once from ``default_skills()``."""
-    return tuple(load_skill_declarations(default_skills()))
-
-
 @dataclass(frozen=True)
 class CommandCase:
     command: str
     seed: int
     task: str
     goal: Goal | None  # None: the right answer is a question (or, with ``refuse``, a refusal)
-    learned: bool = False  # plan with the paper's taught skills (``default_skills``)
+    learned: bool = False  # plan with the paper's taught skills (``skills.paper``)
     stages: Stages = ()  # the reference's stages, when given ("first … then …")
     start: Goal = ()  # facts that hold before the command, besides the scene
     refuse: bool = False  # the right answer is a refusal (or a question)

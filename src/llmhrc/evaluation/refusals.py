@@ -96,6 +96,7 @@ class RefusalExample:
     refusal: dict
     split: str = "train"
     skills: list[str] = field(default_factory=list)  # none: nothing is to be done
+    objects: list[str] = field(default_factory=list)  # the scene's labels, in its order (what a prompt lists)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -146,6 +147,7 @@ def generate_refusals(n: int, heldout: bool, seed: int = 0) -> Iterator[RefusalE
             f"{kind}/{i}",
             {"kind": kind, "about": about},
             "heldout" if heldout else "train",
+            objects=scene.names(),
         )
 
 

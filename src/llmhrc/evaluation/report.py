@@ -1,6 +1,6 @@
 """What an evaluation writes: ``report.md`` (Tables I and II beside the paper's), ``trials.csv``, plots.
 
-Plots are PNG, drawn with matplotlib when it is importable, else with Pillow (as ``cli_dmp``).
+Plots are PNG, drawn with matplotlib when it is importable, else with Pillow (as ``skills.plot``).
 """
 
 from __future__ import annotations

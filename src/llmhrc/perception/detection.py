@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from llmhrc.core import LlmhrcError
+from llmhrc.core.camera import CameraFrame
 
 
 class WeightsError(LlmhrcError, RuntimeError):
@@ -41,5 +42,5 @@ class Detector(ABC):
     name: str = "detector"
 
     @abstractmethod
-    def detect(self, frame: object) -> list[Detection]:
+    def detect(self, frame: CameraFrame) -> list[Detection]:
         """Detections in ``frame`` (a ``robot.CameraFrame``); an empty list when nothing is found."""

@@ -1,17 +1,17 @@
 """When unsure, ask: an understood goal that reads far from the command is put to the person first.
 
-Three signs that the translation is not what was meant: the command names a thing this kitchen
-does not hold ("the dishwasher"), the goal is about nothing the command names (by label, class
-noun or synonym; "the table" and "everything" name what stands on it), or its sentence is far
-from the command's in the MiniLM space. The threshold is
-measured on the corpus's held-out split (``bench/planner_goal_bench.py``): below it lie
+Four signs that the translation is not what was meant: a clause opens with a verb no skill of
+this robot does ("break the cup"), the command names a thing this kitchen does not hold ("the
+dishwasher"), the goal is about nothing the command names (by label, class noun or synonym; "the
+table" and "everything" name what stands on it), or its sentence is far from the command's in the
+MiniLM space. The threshold is measured on the corpus's held-out split (``bench/planner_goal_bench.py``): below it lie
 ≤ 2% of the in-domain commands.
 """
 
 from __future__ import annotations
 
-import itertools
 import re
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -26,6 +26,97 @@ CONFIRM = "confirm"  # the Clarification's cls of a confirmation question
 YES, NO = "yes", "no"
 TABLE_WORDS = ("table", "everything", "all")
 DETERMINERS = ("the", "a", "an", "my", "your", "some", "this", "that", "these", "those")
+# "after that give me cup2": a demonstrative after these words stands for a clause, not a noun's determiner
+NOT_BEFORE_DEMONSTRATIVE = frozenset(["after", "before", "do", "like", "of", "with", "than"])
+DEMONSTRATIVES = frozenset(["this", "that", "these", "those"])
+# the actions this robot's templates and skills do, in the words people use for them; a clause that
+# opens with another verb ("break the cup", "pour water into the bowl") asks for something else
+ACTION_VERBS = frozenset(
+    [
+        "put",
+        "place",
+        "move",
+        "set",
+        "stack",
+        "pile",
+        "lay",
+        "rest",
+        "carry",
+        "transfer",
+        "shift",
+        "insert",
+        "load",
+        "unload",
+        "deliver",
+        "drop",
+        "store",
+        "stash",
+        "open",
+        "close",
+        "shut",
+        "turn",
+        "switch",
+        "power",
+        "start",
+        "stop",
+        "warm",
+        "heat",
+        "reheat",
+        "microwave",
+        "roast",
+        "bake",
+        "cook",
+        "clean",
+        "clear",
+        "tidy",
+        "pick",
+        "grab",
+        "lift",
+        "hold",
+        "take",
+        "get",
+        "hand",
+        "give",
+        "pass",
+        "bring",
+        "fetch",
+        "remove",
+        "pull",
+        "push",
+        "empty",
+        "leave",
+        "return",
+        "keep",
+        "make",
+        "go",
+    ]
+)
+# words a clause may open with that are no verb: it then names no action of its own
+NOT_VERBS = frozenset(
+    [
+        "the",
+        "a",
+        "an",
+        "it",
+        "me",
+        "my",
+        "your",
+        "this",
+        "that",
+        "these",
+        "those",
+        "i",
+        "we",
+        "you",
+        "both",
+        "all",
+        "everything",
+    ]
+)
+CLAUSE_OPENERS = ("please ", "first ", "then ", "now ", "and ", "also ", "afterwards ", "next ", "finally ",
+                  "after that", "can you ", "could you ", "would you ", "will you ", "i want you to ",
+                  "i need you to ", "i'd like you to ", "i want ", "i need ", "i'd like ")  # fmt: skip
+CLAUSES = re.compile(r"[,;.!?]| and then | then | and afterwards | after that ")
 # words that may follow a determiner in a command this kitchen can take: parts, places, adjectives
 KNOWN_WORDS = frozenset(
     [
@@ -93,15 +184,39 @@ def unknown_nouns(command: str, scene: Scene) -> list[str]:
     known |= {n.lower() for n in scene.names()} | {w for n in scene.names() for w in n.split("_")}
     tokens = re.findall(r"[a-z0-9_]+", command.lower().replace("'s", ""))
     out = []
-    for a, b in itertools.pairwise(tokens):
+    for prev, a, b in zip(["", *tokens], tokens, tokens[1:], strict=False):
         word = b[:-1] if b.endswith("s") and b[:-1] in known else b
+        if a in DEMONSTRATIVES and prev in NOT_BEFORE_DEMONSTRATIVE:
+            continue
         if a in DETERMINERS and word not in known and not word.isdigit():
             out.append(b)
     return out
 
 
-def doubt(command: str, understood: Understood, scene: Scene, threshold: float = SIMILARITY_MIN) -> str | None:
+def unknown_actions(command: str, scene: Scene, taught: Iterable[str] = ()) -> list[str]:
+    """The verbs that open a clause of ``command`` and name no action of this robot ("break the cup").
+
+    ``taught``: the actions of its taught skills (``wipe`` of ``wipe_plate``), which it does too.
+    """
+    known = ACTION_VERBS | NOT_VERBS | {t.lower() for t in taught} | {n.lower() for n in scene.names()}
+    out = []
+    for clause in CLAUSES.split(command.lower()):
+        c = clause.strip()
+        while opener := next((o for o in CLAUSE_OPENERS if c.startswith(o)), None):
+            c = c[len(opener) :].strip()
+        words = re.findall(r"[a-z0-9_']+", c)
+        if words and words[0] not in known and not words[0].isdigit():
+            out.append(words[0])
+    return out
+
+
+def doubt(
+    command: str, understood: Understood, scene: Scene, threshold: float = SIMILARITY_MIN, taught: Iterable[str] = ()
+) -> str | None:
     """Why ``understood`` may not be what ``command`` means, or None when it reads as meant."""
+    actions = unknown_actions(command, scene, taught)
+    if actions:
+        return f"the command asks to {', '.join(actions)}, which none of my skills does"
     strange = unknown_nouns(command, scene)
     if strange:
         return f"the command names {', '.join(strange)}, which I do not see here"

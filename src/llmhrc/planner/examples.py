@@ -18,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from llmhrc.core import Scene
 from llmhrc.core.jsonsafe import read_jsonl
 from llmhrc.core.paths import data_home
 from llmhrc.skills.templates import SkillCall
@@ -54,7 +55,7 @@ class ExampleBank:
     commands: list[str]
     skills: list[list[SkillCall]]
     learned: list[bool] | None = None  # the example planned with the paper's taught skills
-    origins: list[tuple[str, int]] | None = None  # (task, seed) of each example's scene
+    objects: list[list[str]] | None = None  # the labels of each example's scene, in its order
     similarity: Similarity = "minilm"
     goals: list[str] | None = None  # goal mode's answer of each example (its stages, or its refusal)
     _matrix: np.ndarray = field(init=False, repr=False)
@@ -62,8 +63,8 @@ class ExampleBank:
     @staticmethod
     def from_file(path: str | Path, similarity: Similarity = "minilm") -> ExampleBank:
         """Read a corpus JSON-lines file (``llmhrc planner corpus`` writes them)."""
-        cmds, skills, learned, origins, goals = read_examples(path)
-        return ExampleBank(cmds, skills, learned, origins, similarity, goals)
+        cmds, skills, learned, objects, goals = read_examples(path)
+        return ExampleBank(cmds, skills, learned, objects, similarity, goals)
 
     def __post_init__(self) -> None:
         if self.similarity not in SIMILARITIES:
@@ -104,10 +105,9 @@ class ExampleBank:
 
         The answer is in ``mode``'s format: skill calls, or their expansion into motion calls.
         """
-        from llmhrc.evaluation.planning import paper_skills
         from llmhrc.planner.schema import plan_to_json
         from llmhrc.planner.skill_mode import skills_to_json
-        from llmhrc.robot.sim.tasks import instance
+        from llmhrc.skills.paper import paper_skills
         from llmhrc.skills.templates import expand
 
         out = []
@@ -119,7 +119,7 @@ class ExampleBank:
                 answer = skills_to_json(self.skills[i])
             else:
                 taught = paper_skills() if self.learned and self.learned[i] else ()
-                scene = instance(*self.origins[i]).scene if self.origins else None
+                scene = Scene.of_labels(self.objects[i]) if self.objects else None
                 answer = plan_to_json(expand(self.skills[i], taught, scene))
             out.append((self.commands[i], json.dumps(answer, separators=(",", ":"))))
         return out
@@ -148,13 +148,13 @@ def _cached_embeddings(commands: list[str]) -> np.ndarray:
 
 def read_examples(
     path: str | Path,
-) -> tuple[list[str], list[list[SkillCall]], list[bool], list[tuple[str, int]], list[str]]:
-    """Commands, skill calls, taught-skill flags, scene origins and goal-mode answers of a corpus file,
+) -> tuple[list[str], list[list[SkillCall]], list[bool], list[list[str]], list[str]]:
+    """Commands, skill calls, taught-skill flags, scene labels and goal-mode answers of a corpus file,
     or a ValueError. A refusal row has no skill calls."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no example file at {path}; make one with `llmhrc planner corpus`")
-    cmds, skills, learned, origins, goals = [], [], [], [], []
+    cmds, skills, learned, objects, goals = [], [], [], [], []
     for n, d in read_jsonl(path, what="the example file"):
         try:
             if not isinstance(d["resolved"], str) or not isinstance(d["skills"], list):
@@ -162,11 +162,19 @@ def read_examples(
             cmds.append(d["resolved"])
             skills.append([parse_skill_call(s) for s in d["skills"]])
             learned.append(bool(d.get("learned")))
-            origins.append((str(d["task"]), int(d["seed"])))
+            objects.append(row_objects(d))
             goals.append(goal_answer(d))
         except (ValueError, KeyError, TypeError, OverflowError) as e:
             raise ValueError(f"{path}:{n} is not a corpus example ({e}); regenerate it") from None
-    return cmds, skills, learned, origins, goals
+    return cmds, skills, learned, objects, goals
+
+
+def row_objects(row: dict) -> list[str]:
+    """A corpus row's scene labels (``objects``), or a ValueError saying the file predates them."""
+    names = row.get("objects")
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names):
+        raise ValueError("'objects' must list the scene's labels (files from before it: regenerate them)")
+    return names
 
 
 def goal_answer(row: dict) -> str:

@@ -302,7 +302,8 @@ class Planner:
                 return Refusal(understood_or.kind, understood_or.about, command, capabilities(scene, self.learned))
             understood = understood_or
             if self.confirm:
-                why = doubt(command, understood, scene)
+                taught = [skill_key(t.name)[0] for t in self.learned]
+                why = doubt(command, understood, scene, taught=taught)
                 if why is not None:
                     return confirmation(understood, why)
         try:

@@ -77,7 +77,7 @@ def _need_extra() -> None:
     try:
         import torch  # noqa: F401
 
-        from llmhrc.perception.training import register_torch_nms
+        from llmhrc.torch_compat import register_torch_nms
 
         register_torch_nms()  # PyPI's torchvision lacks its C++ ops, and transformers imports it
         import peft  # noqa: F401
@@ -91,13 +91,13 @@ def _need_extra() -> None:
 
 def conversations(train_file: Path, cfg: TrainConfig) -> list[tuple[list[dict], str]]:
     """(messages the planner would send, the answer) for every training example."""
-    from llmhrc.evaluation.planning import paper_skills
+    from llmhrc.core import Scene
     from llmhrc.planner.examples import ExampleBank
     from llmhrc.planner.planner import Planner
     from llmhrc.planner.schema import plan_to_json
     from llmhrc.planner.skill_mode import skills_to_json
-    from llmhrc.robot.sim.tasks import instance
     from llmhrc.skills.learned import library_with
+    from llmhrc.skills.paper import paper_skills
     from llmhrc.skills.templates import expand
 
     if cfg.mode == "goal":
@@ -105,8 +105,7 @@ def conversations(train_file: Path, cfg: TrainConfig) -> list[tuple[list[dict], 
     bank = ExampleBank.from_file(train_file, cfg.similarity)  # type: ignore[arg-type]
     out = []
     for i, command in enumerate(bank.commands):
-        task, seed = bank.origins[i] if bank.origins else ("put_stack", 0)
-        scene = instance(task, seed).scene
+        scene = Scene.of_labels(bank.objects[i]) if bank.objects else Scene()
         learned = list(paper_skills()) if bank.learned and bank.learned[i] else []
         planner = Planner(backend=None, learned=learned, mode=cfg.mode)  # type: ignore[arg-type]
         if cfg.shots:
@@ -124,17 +123,17 @@ def conversations(train_file: Path, cfg: TrainConfig) -> list[tuple[list[dict], 
 
 def goal_conversations(train_file: Path) -> list[tuple[list[dict], str]]:
     """Goal mode: (messages, answer) for every in-domain row (its stages) and refusal row (its refusal)."""
+    from llmhrc.core import Scene
     from llmhrc.core.goals import parse_stages
     from llmhrc.core.jsonsafe import read_jsonl
-    from llmhrc.evaluation.planning import paper_skills
-    from llmhrc.planner.examples import goal_answer
+    from llmhrc.planner.examples import goal_answer, row_objects
     from llmhrc.planner.planner import Planner
-    from llmhrc.robot.sim.tasks import instance
+    from llmhrc.skills.paper import paper_skills
 
     out = []
     for n, d in read_jsonl(train_file, what="the training split"):
         try:
-            scene = instance(d["task"], int(d["seed"])).scene
+            scene = Scene.of_labels(row_objects(d))
             if not d.get("refusal"):
                 parse_stages(d["stages"])  # a row whose facts do not read is an error here, not a target
             answer = goal_answer(d)

@@ -1,5 +1,5 @@
 """Robot backends behind one protocol: ``robot.sim`` is the MuJoCo HSR."""
 
-from llmhrc.robot.base import CameraFrame, Robot
+from llmhrc.robot.base import Robot
 
-__all__ = ["CameraFrame", "Robot"]
+__all__ = ["Robot"]

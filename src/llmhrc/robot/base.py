@@ -2,34 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from llmhrc.core import MotionResult, Pose, Scene
-
-
-@dataclass(frozen=True)
-class CameraFrame:
-    """One RGB-D frame from the head camera.
-
-    Attributes:
-        rgb: (H, W, 3) uint8.
-        depth: (H, W) float32, metres along the optical axis.
-        K: 3x3 intrinsics (OpenCV convention: x right, y down, z forward).
-        T_cw: 4x4 camera-to-world transform (P_w = T_cw @ P_c).
-        segmentation: (H, W) int32 instance ids (-1: nothing labelled), only where the
-            backend can give them (the simulator, for tests and datasets); None otherwise.
-        instances: instance id → (instance name, class), for ``segmentation``.
-    """
-
-    rgb: np.ndarray
-    depth: np.ndarray
-    K: np.ndarray
-    T_cw: np.ndarray
-    segmentation: np.ndarray | None = None
-    instances: dict[int, tuple[str, str]] | None = None
+from llmhrc.core import CameraFrame, MotionResult, Pose, Scene
 
 
 class PoseTrajectoryLike(Protocol):
@@ -55,7 +32,16 @@ class Robot(Protocol):
     Every call returns a MotionResult (ok, or failed with a reason) and never hangs;
     joint, velocity and workspace limits are the backend's to enforce. ``target`` and
     ``obj`` are poses or object names resolved through ``scene``.
+
+    The lifecycle: a backend is connected when constructed, ``close`` releases it (cameras, sockets,
+    the renderer), and ``time`` is its clock in seconds (simulated or wall). Abilities beyond these are
+    the protocols of ``robot.abilities``.
     """
+
+    @property
+    def time(self) -> float: ...
+
+    def close(self) -> None: ...
 
     def move_to_position(self, target: Pose | str, scene: Scene | None = None) -> MotionResult: ...
 

@@ -19,6 +19,8 @@ from llmhrc.core.geometry import rot_z
 
 PLACE_CLEARANCE = 0.010  # the paper's "_above": 10 mm over the target
 HAND_CLEARANCE = 0.04  # lowest grasp height above the support, so the palm clears it
+RIM_CLEARANCE = 0.04  # the fingers pass this far over the rim of a container the object stands in
+MIN_GRIP = 0.015  # the fingers close at least this far below the object's top
 SPOT_MARGIN = 0.03  # metres kept clear of a container's walls for the error of its perceived pose
 BOTTOM_DOOR_CLEARANCE = 0.04  # set down this much higher in a cavity behind an open bottom-hinged door
 
@@ -82,6 +84,16 @@ def in_container(container: SceneObject, xy: np.ndarray) -> bool:
     k = CONTAINERS[container.cls]
     q = local_xy(container, xy)
     return abs(q[0]) <= k.radius_x and abs(q[1]) <= k.radius_y
+
+
+def container_around(obj: SceneObject, scene: Scene) -> SceneObject | None:
+    """The open container (bowl, box; not a flat plate) ``obj`` stands in, if any."""
+    for c in scene.objects:
+        walled = c.cls in CONTAINERS and CONTAINERS[c.cls].height > CONTAINERS[c.cls].floor
+        below_rim = walled and object_bottom(obj) < object_bottom(c) + CONTAINERS[c.cls].height
+        if below_rim and c.name != obj.name and in_container(c, obj.p):
+            return c
+    return None
 
 
 def free_spot(container: SceneObject, scene: Scene, held: Held | None) -> tuple[float, float, float]:
@@ -172,5 +184,14 @@ def resolve(name: str, scene: Scene, *, held: Held | None, workspace_yaw: float)
             )
         support = object_bottom(obj) if obj.size[2] > 0 else TABLE_HEIGHT
         z = max(float(obj.position[2]), support + HAND_CLEARANCE)
+        around = container_around(obj, scene)
+        if around is not None:  # the side grasp passes over the walls, or cannot take it
+            rim = object_bottom(around) + CONTAINERS[around.cls].height
+            z = max(z, rim + RIM_CLEARANCE)
+            if obj.size[2] > 0 and z > object_bottom(obj) + obj.size[2] - MIN_GRIP:
+                raise InvalidArgumentError(
+                    f"{obj.name} sits in the {around.name} below its rim, where the basic library's side grasp "
+                    f"cannot take it: take it out by hand, or teach the robot by demonstration"
+                )
         p = np.array([obj.position[0], obj.position[1], z])
     return Target(Pose.from_matrix(p, hand_rotation(work)), work, 0.10, obj)

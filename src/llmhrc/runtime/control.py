@@ -14,23 +14,8 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Protocol
 
-
-class Stoppable(Protocol):
-    """What a robot offers for stopping (``SimHSR`` has it; a real robot's driver must too)."""
-
-    stop_event: threading.Event
-    on_tick: list
-
-    def stop_observed_at(self) -> float | None: ...  # perf_counter() of the tick that held, None if not yet
-
-    def emergency_stop(self) -> None: ...
-
-    def reset_stop(self) -> None: ...
-
-    @property
-    def time(self) -> float: ...
+from llmhrc.robot.abilities import Stoppable
 
 
 class StoppedError(Exception):

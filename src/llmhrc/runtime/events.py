@@ -45,9 +45,6 @@ class EventKind(StrEnum):
     MESSAGE = "message"  # data: text (anything else worth showing a person)
 
 
-TERMINAL = (EventKind.TASK_DONE, EventKind.TASK_FAILED, EventKind.REFUSED)
-
-
 @dataclass(frozen=True)
 class Event:
     """One thing that happened in a run, with its wall-clock time (seconds since the epoch)."""

@@ -21,11 +21,12 @@ from llmhrc.core.catalog import CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
 from llmhrc.core.scene import PLACES, TargetName
 from llmhrc.perception.obstacles import free_place, obstacles_between
+from llmhrc.robot.abilities import HandsOver, HoldsStill, KnowsGrasp, PlansReach, SetsDown, Stoppable
 from llmhrc.robot.base import Robot
-from llmhrc.robot.targets import in_container, local_xy
+from llmhrc.robot.targets import Held, in_container, local_xy
 from llmhrc.runtime.control import RunControl, StoppedError
 from llmhrc.runtime.events import EventBus, EventKind
-from llmhrc.runtime.perceive import Perceiver
+from llmhrc.runtime.perceive import Perceiver, RemembersPlacements
 from llmhrc.runtime.sequence import CallRecord, PlayableSkill, execute_call
 from llmhrc.skills.learned import DMP_PUBLISH
 
@@ -42,7 +43,7 @@ class RunOutcome:
 
     Attributes:
         status: ``done`` (every step ran), ``needs_help`` (a step failed or a path stayed blocked;
-            the robot holds), ``stopped`` (stop or e-stop).
+            the robot holds), ``held`` (the ``before`` gate held a sub-task back), ``stopped`` (stop or e-stop).
         failure: the failed step's category, if any.
         detail: why, for a person.
         failed_at: (sub-task, call) of the failed step; call is None when the sub-task could not start.
@@ -69,13 +70,20 @@ class _BlockedError(Exception):
         self.detail = detail
 
 
-def reach_target(call: MotionCall) -> str | None:
-    """The object a call reaches for (``move_to_position(bowl_above)`` → ``bowl``), or None."""
+def reach_name(call: MotionCall) -> str | None:
+    """The target a call reaches for as it names it (``move_to_position(bowl_above)`` → ``bowl_above``),
+    or None: where the base stands for it depends on the suffix (over a bowl, into it)."""
     if call.name == "move_to_position" and call.args and call.args[0] not in PLACES:
-        return TargetName.parse(str(call.args[0])).base
+        return str(call.args[0])
     if call.name == "close_move" and call.args:
         return str(call.args[0])
     return None
+
+
+def reach_target(call: MotionCall) -> str | None:
+    """The object a call reaches for (``move_to_position(bowl_above)`` → ``bowl``), or None."""
+    name = reach_name(call)
+    return TargetName.parse(name).base if name is not None else None
 
 
 def resting_bottom(scene: Scene, label: str, xy: np.ndarray, released: float) -> float:
@@ -120,7 +128,8 @@ class Executor:
         self.skills = dict(skills or {})
         self.bus = bus or EventBus()
         self.control = control or RunControl()
-        self.control.attach(robot)  # type: ignore[arg-type]
+        if isinstance(robot, Stoppable):
+            self.control.attach(robot)
         self.max_removals = max_removals
         self.check_obstacles = check_obstacles
         self.scene: Scene | None = None
@@ -143,17 +152,28 @@ class Executor:
         )
         return scene
 
-    def run(self, plan: Plan, *, start: tuple[int, int] = (0, 0)) -> RunOutcome:
-        """Run ``plan`` from sub-task ``start[0]``, call ``start[1]``; see the module docstring."""
+    def run(
+        self, plan: Plan, *, start: tuple[int, int] = (0, 0), before: Callable[[int], str | None] | None = None
+    ) -> RunOutcome:
+        """Run ``plan`` from sub-task ``start[0]``, call ``start[1]``; see the module docstring.
+
+        ``before(k)`` is asked as each sub-task ``k`` starts from its first call: a reason stops the run
+        there, the robot holding (status ``held``), before anything of that sub-task moves.
+        """
         out = RunOutcome("done")
         try:
             for i in range(start[0], len(plan.subtasks)):
                 st = plan.subtasks[i]
                 self.control.checkpoint()
+                first = start[1] if i == start[0] else 0
+                why = before(i) if before is not None and first == 0 else None
+                if why:
+                    self._hold()
+                    out.status, out.detail, out.failed_at = "held", why, (i, None)
+                    return out
                 self.bus.emit(EventKind.SUBTASK_STARTED, subtask=i, description=st.description)
                 scene = self.perceive()
                 cleared = not self.check_obstacles
-                first = start[1] if i == start[0] else 0
                 for j in range(first, len(st.calls)):
                     call = st.calls[j]
                     self.control.checkpoint()
@@ -164,7 +184,7 @@ class Executor:
                     if not cleared and target is not None and target in scene:
                         cleared = True
                         try:
-                            if self._clear_path(i, target, scene, 0, out):
+                            if self._clear_path(i, target, scene, 0, out, reach=reach_name(call)):
                                 scene = self.perceive()
                         except _BlockedError as b:
                             return self._needs_help(out, (i, None), b.failure, b.detail)
@@ -226,26 +246,23 @@ class Executor:
         if str(target) not in ("table", "person") and target.suffix != "_beside":
             return None
         if str(target) == "person":
-            handover = getattr(self.robot, "handover_pose", None)
-            if handover is None:
+            if not isinstance(self.robot, HandsOver):
                 return MotionResult.failed(Failure.UNREACHABLE, "this robot has no pose to hand things over")
-            return handover()
-        area = getattr(self.robot, "table_area", None)
-        place_pose = getattr(self.robot, "table_place_pose", None)
-        held = getattr(self.robot, "held", None)
-        if area is None or place_pose is None:
+            return self.robot.handover_pose()
+        if not isinstance(self.robot, SetsDown):
             return MotionResult.failed(Failure.UNREACHABLE, "this robot cannot find a free spot on the table")
+        held = self._grasped()
         if held is None:
             return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the hand holds nothing to set down")
         what = scene.get(held.name) if held.name in scene else SceneObject(held.name, held.cls, (0.0, 0.0, 0.0))
         if target.suffix == "_beside":
             near = scene.get(target.base)  # raises UnknownObjectError → a perception miss
             what = SceneObject(what.name, what.cls, near.position, what.size)
-        spot = free_place(scene, what, area(), [])
+        spot = free_place(scene, what, self.robot.table_area(), [])
         if spot is None:
             return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the table has no free spot for {held.name}")
         self.bus.emit(EventKind.MESSAGE, text=f"{call}: setting {held.name} down at ({spot[0]:.2f}, {spot[1]:.2f})")
-        return place_pose(*spot)
+        return self.robot.table_place_pose(*spot)
 
     def _note_carry(self, call: MotionCall, target: str | None, scene: Scene) -> None:
         """Follow what the hand takes and puts down, and tell the perceiver where it was put
@@ -255,22 +272,20 @@ class Executor:
             self._reached = target
         if call.name != "gripper_control":
             return
-        held = getattr(self.robot, "held", None)
+        held = self._grasped()
         if held is not None and self._carrying is None and self._reached in scene:
             self._carrying = (self._reached, float(held.grasp_height))
         elif held is None and self._carrying is not None:
             label, lift = self._carrying
             self._carrying = None
-            placed = getattr(self.perceiver, "placed", None)
-            if placed is not None and label in scene:
+            if isinstance(self.perceiver, RemembersPlacements) and label in scene:
                 hand = self.robot.end_effector_pose().p
                 bottom = resting_bottom(scene, label, hand[:2], float(hand[2]) - lift)
-                placed(label, (float(hand[0]), float(hand[1]), bottom + scene.get(label).size[2] / 2))
+                self.perceiver.placed(label, (float(hand[0]), float(hand[1]), bottom + scene.get(label).size[2] / 2))
 
     def _hold(self) -> None:
-        hold: Callable[[], None] | None = getattr(self.robot, "hold", None)
-        if hold is not None:
-            hold()
+        if isinstance(self.robot, HoldsStill):
+            self.robot.hold()
 
     def _needs_help(
         self, out: RunOutcome, at: tuple[int, int | None], failure: Failure | None, detail: str
@@ -288,21 +303,26 @@ class Executor:
         return out
 
     def _reach_base(self, target: str, scene: Scene) -> tuple[float, float, float]:
-        reach = getattr(self.robot, "reach_base", None)
-        if reach is not None:
+        if isinstance(self.robot, PlansReach):
             try:
-                return reach(target, scene)
+                return self.robot.reach_base(target, scene)
             except (InvalidArgumentError, LlmhrcError, KeyError):
                 pass
         return self.robot.base_pose()
 
+    def _grasped(self) -> Held | None:
+        return self.robot.held if isinstance(self.robot, KnowsGrasp) else None
+
     def _held(self) -> tuple[str, ...]:
-        held = getattr(self.robot, "held", None)
+        held = self._grasped()
         return (held.name,) if held is not None else ()
 
-    def _clear_path(self, subtask: int, target: str, scene: Scene, depth: int, out: RunOutcome) -> bool:
-        """Move what blocks ``target`` out of the way (Algorithm 2); True if anything was moved."""
-        base = self._reach_base(target, scene)
+    def _clear_path(
+        self, subtask: int, target: str, scene: Scene, depth: int, out: RunOutcome, reach: str | None = None
+    ) -> bool:
+        """Move what blocks ``target`` (reached as ``reach``: ``plate_above``) out of the way (Algorithm 2);
+        True if anything was moved."""
+        base = self._reach_base(reach or target, scene)
         # only what the hand can pick up is moved; open containers are low and passed over
         blocking = obstacles_between(
             scene, target, base, ignore=self._held(), kinds=(Kind.GRASPABLE,), short_of=OBSTACLE_SHORT_OF
@@ -333,17 +353,16 @@ class Executor:
         scene: Scene,
         out: RunOutcome,
     ) -> None:
-        area = getattr(self.robot, "table_area", None)
-        place_pose = getattr(self.robot, "table_place_pose", None)
-        if area is None or place_pose is None:
+        if not isinstance(self.robot, SetsDown):
             raise _BlockedError(
                 Failure.COLLISION, f"{obs.name} blocks {target} and this robot cannot clear a path itself"
             )
         keep = [(np.asarray(base[:2], float), scene.get(target).p[:2])]
         for later in self._upcoming:  # and every path the rest of the plan reaches along
-            if later in scene and later != obs.name:
-                keep.append((np.asarray(self._reach_base(later, scene)[:2], float), scene.get(later).p[:2]))
-        spot = free_place(scene, obs, area(), keep)
+            name = TargetName.parse(later).base
+            if name in scene and name != obs.name:
+                keep.append((np.asarray(self._reach_base(later, scene)[:2], float), scene.get(name).p[:2]))
+        spot = free_place(scene, obs, self.robot.table_area(), keep)
         if spot is None:
             raise _BlockedError(Failure.COLLISION, f"{obs.name} blocks {target} and the table has no free place for it")
         steps: list[tuple[str, Callable[[], MotionResult]]] = [
@@ -351,7 +370,7 @@ class Executor:
             ("gripper_control(close)", lambda: self.robot.gripper_control("close")),
             (
                 f"move_to_position(table at {spot[0]:.2f}, {spot[1]:.2f})",
-                lambda: self.robot.move_to_position(place_pose(*spot), scene),
+                lambda: self.robot.move_to_position(self.robot.table_place_pose(*spot), scene),
             ),
             ("gripper_control(open)", lambda: self.robot.gripper_control("open")),
         ]
@@ -382,12 +401,12 @@ class Executor:
 
 
 def _targets_after(plan: Plan, subtask: int, call: int) -> list[str]:
-    """The objects the plan reaches for from (subtask, call) on, in order, each once."""
+    """The targets the plan reaches for from (subtask, call) on, as the calls name them, in order, each once."""
     out: list[str] = []
     for i in range(subtask, len(plan.subtasks)):
         calls = plan.subtasks[i].calls[call if i == subtask else 0 :]
         for c in calls:
-            t = reach_target(c)
+            t = reach_name(c)
             if t is not None and t not in out:
                 out.append(t)
     return out

@@ -7,27 +7,18 @@ the head camera and detects (YOLO, or the simulator's segmentation as a referenc
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from llmhrc.core import Scene
-from llmhrc.core.catalog import CONTAINERS, Kind, kind_of
+from llmhrc.core import LlmhrcError, Scene
+from llmhrc.core.camera import CameraFrame
 from llmhrc.perception.detection import Detector
-from llmhrc.perception.pipeline import (
-    LabelTracker,
-    Percept,
-    align_parts,
-    better_fixture,
-    overlapping,
-    perceive_frame,
-    refresh_parts,
-    to_scene,
-)
-from llmhrc.robot.base import CameraFrame
-
-MOVED_LABEL_RADIUS = 0.10  # metres: a re-detection this close to a known object is that object
+from llmhrc.perception.pipeline import Percept, perceive_frame, to_scene
+from llmhrc.perception.tracking import LabelTracker, merge_scan
+from llmhrc.robot.base import Robot
 
 # where a head scan looks, relative to the robot: along the table front, a little above its top
 SCAN_OFFSETS = (1.1, 0.55, 0.0, -0.55, -1.1)
@@ -47,12 +38,19 @@ class ScanResult:
 
 
 class Perceiver(Protocol):
-    """Where the executor's scene comes from. One that remembers what it saw may also have
-    ``placed(label, position)``, which the executor calls when the hand puts an object down."""
+    """Where the executor's scene comes from (one that remembers what it saw is also a
+    :class:`RemembersPlacements`)."""
 
     name: str
 
-    def scene(self, robot: object) -> Scene: ...
+    def scene(self, robot: Robot) -> Scene: ...
+
+
+@runtime_checkable
+class RemembersPlacements(Protocol):
+    """A perceiver told where the hand put an object down, for an object then out of the camera's sight."""
+
+    def placed(self, label: str, position: tuple[float, float, float]) -> None: ...
 
 
 @dataclass
@@ -91,7 +89,7 @@ class ScanPerceiver:
             p = np.asarray(position, float)
             self.known[label] = replace(self.known[label], position=p, surface=p, truncated=False)
 
-    def scene(self, robot: object) -> Scene:
+    def scene(self, robot: Robot) -> Scene:
         result = scan_scene(robot, self.detector, offsets=self.offsets)
         self.last = result
         self.known = merge_scan(self.known, result.labelled)
@@ -99,110 +97,42 @@ class ScanPerceiver:
 
 
 class TruthPerceiver:
-    """The simulator's true object list (perfect perception)."""
+    """The true object list (perfect perception): ``source`` (a task world's), else the simulator's own."""
 
     name = "truth"
 
-    def scene(self, robot: object) -> Scene:
+    def __init__(self, source: Callable[[], Scene] | None = None) -> None:
+        self.source = source
+
+    def scene(self, robot: Robot) -> Scene:
+        if self.source is not None:
+            return self.source()
+        from llmhrc.robot.sim.robot import SimHSR
         from llmhrc.robot.sim.truth import true_scene
 
-        return true_scene(robot.world)  # type: ignore[attr-defined]
-
-
-def merge_scan(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str, Percept]:
-    """What a ``ScanPerceiver`` knows after a scan: ``fresh`` under the labels of ``known``
-    (``carry_labels``), the parts of the appliances it kept placed anew (``refresh_parts``),
-    handles and knobs facing the way their appliance does."""
-    out = refresh_parts(carry_labels(known, fresh), fresh, known) if known else dict(fresh)
-    return align_parts(out)
-
-
-def _kept(old: Percept, new: Percept, *, near: bool = False) -> Percept:
-    """What a label carries on: the fresh percept, except for an appliance (a fixture: it does not
-    move), which keeps the better of its two pose estimates (``better_fixture``), and for a
-    re-detection ``near`` the old place whose view cuts it off at the image's border while the old
-    one did not (a cut-off box's centre is not the object's: a storage box with something in it
-    may be seen only at the border of one frame)."""
-    if kind_of(new.cls) is Kind.APPLIANCE:
-        return better_fixture(old, new)
-    if near and new.truncated and not old.truncated:
-        return old
-    return new
-
-
-def _label_radius(cls: str) -> float:
-    """How near a re-detection must be to keep an object's label: a container's own radius (its
-    estimate from a view at the border of a frame is off by about that much)."""
-    if kind_of(cls) is Kind.CONTAINER:
-        return max(MOVED_LABEL_RADIUS, CONTAINERS[cls].radius_x, CONTAINERS[cls].radius_y)
-    return MOVED_LABEL_RADIUS
-
-
-def _new_fixture(p: Percept, known: dict[str, Percept]) -> bool:
-    """Whether an appliance of a class not known yet, first seen in a later scan, is one: not
-    where a known appliance stands."""
-    return not any(overlapping(p, q) for q in known.values() if kind_of(q.cls) is Kind.APPLIANCE)
-
-
-def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[str, Percept]:
-    """``fresh`` under the labels of ``known`` (see ``ScanPerceiver``)."""
-    out: dict[str, Percept] = {}
-    for cls in {p.cls for p in (*known.values(), *fresh.values())}:
-        old = [(n, p) for n, p in known.items() if p.cls == cls]
-        new = [p for p in fresh.values() if p.cls == cls]
-        pairs = sorted(
-            (float(np.linalg.norm((p.position - q.position)[:2])), i, j)
-            for i, p in enumerate(new)
-            for j, (_, q) in enumerate(old)
-        )
-        used_new: set[int] = set()
-        used_old: set[int] = set()
-        for dist, i, j in pairs:
-            if dist <= _label_radius(cls) and i not in used_new and j not in used_old:
-                used_new.add(i)
-                used_old.add(j)
-                out[old[j][0]] = _kept(old[j][1], new[i], near=True)
-        rest_new = [i for i in range(len(new)) if i not in used_new]
-        rest_old = [j for j in range(len(old)) if j not in used_old]
-        # the one that moved (a container is not: the basic library cannot pick one up, so one
-        # seen far from where it was is another, or a misdetection)
-        if len(rest_new) == 1 and len(rest_old) == 1 and kind_of(cls) is not Kind.CONTAINER:
-            out[old[rest_old[0]][0]] = _kept(old[rest_old[0]][1], new[rest_new[0]])
-            rest_new, rest_old = [], []
-        for j in rest_old:  # not seen this time: where it was last seen
-            out[old[j][0]] = old[j][1]
-        if kind_of(cls) is Kind.APPLIANCE:  # the first scan swept the whole table: a second
-            # microwave mid-command is a misdetection (an open door seen from its side)
-            rest_new = [] if old else [i for i in rest_new if _new_fixture(new[i], known)]
-        taken = set(out) | set(known)
-        for i in rest_new:
-            if not old and len(rest_new) == 1:
-                label = cls  # a single object keeps its class name
-            else:
-                label = next(f"{cls}{k}" for k in range(2 if cls in taken else 1, 1000) if f"{cls}{k}" not in taken)
-            out[label] = new[i]
-            taken.add(label)
-    return out
+        if not isinstance(robot, SimHSR):
+            raise LlmhrcError("truth perception reads the simulator; on this robot perceive with a detector (yolo)")
+        return true_scene(robot.world)
 
 
 def scan_scene(
-    robot: object, detector: Detector, tracker: LabelTracker | None = None, offsets: tuple[float, ...] = SCAN_OFFSETS
+    robot: Robot, detector: Detector, tracker: LabelTracker | None = None, offsets: tuple[float, ...] = SCAN_OFFSETS
 ) -> ScanResult:
     """Sweep the head along the table, perceive each frame, then label left to right (Algorithm 1)."""
     tracker = tracker or LabelTracker()
     needs_seg = detector.name == "segmentation"
     frames, per = [], []
-    x, y, yaw = robot.base_pose()  # type: ignore[attr-defined]
+    x, y, yaw = robot.base_pose()
     fwd, left = np.array([np.cos(yaw), np.sin(yaw)]), np.array([-np.sin(yaw), np.cos(yaw)])
     for off in offsets:
         p = np.array([x, y]) + fwd * SCAN_DISTANCE + left * off
-        robot.look_at((float(p[0]), float(p[1]), SCAN_HEIGHT))  # type: ignore[attr-defined]
-        frame = robot.camera_frame(segmentation=needs_seg)  # type: ignore[attr-defined]
+        robot.look_at((float(p[0]), float(p[1]), SCAN_HEIGHT))
+        frame = robot.camera_frame(segmentation=True) if needs_seg else robot.camera_frame()  # type: ignore[call-arg]
         ps = perceive_frame(detector, frame)
-        tracker.update(ps, robot.base_pose())  # type: ignore[attr-defined]
+        tracker.update(ps, robot.base_pose())
         frames.append(frame)
         per.append(ps)
-    labelled = tracker.relabel(robot.base_pose())  # type: ignore[attr-defined]
+    labelled = tracker.relabel(robot.base_pose())
     return ScanResult(labelled, frames, per)
 
 

@@ -6,7 +6,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 
-from llmhrc.robot.base import CameraFrame
+from llmhrc.core.camera import CameraFrame
 from llmhrc.robot.sim.robot import SimConfig, SimHSR
 from llmhrc.robot.sim.tasks import TASKS
 from llmhrc.robot.sim.truth import true_scene

@@ -17,6 +17,7 @@ from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult,
 from llmhrc.core.catalog import APPLIANCES, Kind, kind_of_label
 from llmhrc.core.geometry import axis_angle, rot_z
 from llmhrc.dmp import CartesianDMP, PoseTrajectory, from_frame, pose_to_frame
+from llmhrc.robot.abilities import Gazes
 from llmhrc.robot.base import Robot
 from llmhrc.skills import bind
 from llmhrc.skills.learned import DMP_PUBLISH
@@ -105,7 +106,7 @@ def _dmp_publish(robot: Robot, call: MotionCall, scene: Scene, skills: Mapping[s
             Failure.UNREACHABLE, f"{call}: the skill is relative to {skill.target!r}, which the scene does not hold"
         )
     traj = skill_trajectory(skill, robot.end_effector_pose(), scene)
-    if hasattr(robot, "gaze"):  # the head watches what the skill works on
+    if isinstance(robot, Gazes):  # the head watches what the skill works on
         robot.gaze = scene.get(skill.target).p
     res = robot.follow(traj, skill.target)
     if res.ok:

@@ -15,37 +15,42 @@ plans and, with the scripted demonstrator, teaches where the library falls short
 
 from __future__ import annotations
 
-import io
-import queue
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
-from pathlib import Path
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from llmhrc.core import LlmhrcError, Plan, Scene, SubTask
+from llmhrc.core.camera import CameraFrame
 from llmhrc.core.goals import Goal, Predicate
 from llmhrc.core.paths import data_home
 from llmhrc.core.text import command_text
 from llmhrc.planner.ambiguity import Clarification, with_choice
 from llmhrc.planner.confirm import CONFIRM, YES
 from llmhrc.planner.feasibility import Verdict, check
-from llmhrc.planner.planner import Planner, PlanResult
+from llmhrc.planner.planner import Planner
 from llmhrc.planner.understanding import Refusal, Understood
 from llmhrc.planner.validate import validate
-from llmhrc.robot.base import CameraFrame
-from llmhrc.robot.sim import kitchen
-from llmhrc.robot.sim.robot import SimConfig, SimHSR
-from llmhrc.robot.sim.tasks import TASKS, appliance_facts, goal_holds
-from llmhrc.robot.sim.truth import true_scene
+from llmhrc.robot.abilities import HoldsStill, Servoing, Settles, Snapshots, Stoppable, StreamsFrames
+from llmhrc.robot.base import Robot
 from llmhrc.runtime.control import RunControl
 from llmhrc.runtime.events import EventBus, EventKind, RunLog, new_run_id
-from llmhrc.runtime.executor import Executor, RunOutcome
-from llmhrc.runtime.perceive import Perceiver, ScanPerceiver, TruthPerceiver
-from llmhrc.runtime.reference import library_skills
+from llmhrc.runtime.executor import Executor
+from llmhrc.runtime.perceive import ScanPerceiver, TruthPerceiver
+from llmhrc.runtime.session_views import annotated_scan, jpeg, plan_view, track_step
+from llmhrc.runtime.setup import (
+    DEMONSTRATORS,
+    SessionConfig,
+    SessionError,
+    SimTaskWorld,
+    TaskWorld,
+    make_perceiver,
+    sim_robot,
+)
+from llmhrc.runtime.states import State
 from llmhrc.runtime.teach import (
     TeachProposal,
     fit_demonstration,
@@ -54,38 +59,18 @@ from llmhrc.runtime.teach import (
     save_proposal,
     teach_task_for,
 )
+from llmhrc.runtime.worker import Worker
 from llmhrc.skills.dmp_library import (
     DMPLibrary,
     DMPLibraryError,
     DMPLibraryReadOnlyError,
+    StoredSkill,
     check_name,
     repeated_names,
 )
+from llmhrc.skills.learned import LearnedSkill
 from llmhrc.teleop.devices import BrowserTeleoperator, Teleoperator
 from llmhrc.teleop.recorder import DemonstrationError
-
-DETECTORS = ("yolo", "segmentation", "truth")
-DEMONSTRATORS = ("scripted", "browser", "keyboard")
-STATES = (
-    "idle",
-    "planning",
-    "question",
-    "review",
-    "running",
-    "paused",
-    "needs_help",
-    "teaching",
-    "teach_review",
-    "done",
-    "failed",
-    "refused",
-    "stopped",
-    "estopped",
-)
-
-
-class SessionError(LlmhrcError):
-    """A request the session cannot take in its current state (the message says why and what to do)."""
 
 
 class PlanEditError(SessionError):
@@ -96,86 +81,58 @@ class TeachSaveError(SessionError, ValueError):
     """A save request that can never work as sent (a bad name); the demonstration is kept."""
 
 
-@dataclass(frozen=True)
-class SessionConfig:
-    """What a session runs on.
-
-    Attributes:
-        task: the simulated task whose scene (and goal, for its own command) to use; None: a
-            generic kitchen of ``seed``.
-        detector: ``yolo`` (default), ``segmentation`` (the simulator's masks) or ``truth``.
-        library: the DMP library file (default: the user's, see ``skills.dmp_library``).
-        runs_dir: where run logs go (default: ``<data folder>/runs``).
-        realtime: pace the simulation to the wall clock (1.0) for a person watching; 0: fast.
-        auto_run: approve plans and teach (with the scripted demonstrator) without asking.
-        demonstrator: who teaches: ``scripted``, ``browser`` or ``keyboard``.
-        render_hz: head-camera frames per simulated second for the view and the video.
-        keep_frames: keep every frame for a video (``frames``).
-    """
-
-    task: str | None = "warm_up_apple"
-    seed: int = 0
-    detector: str = "yolo"
-    weights: Path | None = None
-    library: Path | None = None
-    runs_dir: Path | None = None
-    realtime: float = 0.0
-    auto_run: bool = False
-    demonstrator: str = "scripted"
-    render_hz: float = 5.0
-    keep_frames: bool = False
-
-
-def make_perceiver(detector: str, weights: Path | None = None) -> Perceiver:
-    """The perceiver for ``detector`` (one of ``DETECTORS``)."""
-    if detector == "truth":
-        return TruthPerceiver()
-    if detector not in DETECTORS:
-        raise SessionError(f"unknown detector {detector!r}: use one of {', '.join(DETECTORS)}")
-    from llmhrc.perception.detectors import make_detector
-
-    # tiled detection: objects far across the table are too small for the model's 320 px input
-    tiled = {"tiles": True} if detector == "yolo" else {}
-    return ScanPerceiver(make_detector(detector, weights, **tiled))
-
-
 class Session:
-    """See the module docstring. ``planner``: inject one (default: the embedded model's)."""
+    """See the module docstring. ``planner``: inject one (default: the embedded model's). ``robot`` and
+    ``world``: the robot to run on and what is known of its task (default: the simulated HSR in the
+    configured task's kitchen, and the simulator's knowledge of it); a robot given needs its world."""
 
-    def __init__(self, config: SessionConfig | None = None, *, planner: Planner | None = None) -> None:
+    def __init__(
+        self,
+        config: SessionConfig | None = None,
+        *,
+        planner: Planner | None = None,
+        robot: Robot | None = None,
+        world: TaskWorld | None = None,
+    ) -> None:
         self.config = cfg = config or SessionConfig()
-        if cfg.task is not None and cfg.task not in TASKS:
-            raise SessionError(f"unknown task {cfg.task!r}; tasks: {', '.join(TASKS)}")
+        if robot is not None and world is None:
+            raise SessionError("a Session given its own robot needs its TaskWorld too (what the camera cannot see)")
         if cfg.demonstrator not in DEMONSTRATORS:
             raise SessionError(f"unknown demonstrator {cfg.demonstrator!r}: use one of {', '.join(DEMONSTRATORS)}")
-        self.bus = EventBus()
-        try:
-            self.library = DMPLibrary.open(cfg.library)
-        except DMPLibraryReadOnlyError as e:  # its skills are still used; saving a demonstration says why not
-            self.library = DMPLibrary.open(cfg.library, readonly=True)
-            self.bus.emit(EventKind.MESSAGE, text=f"{e}; taught skills cannot be saved in this session")
         self.perceiver = make_perceiver(cfg.detector, cfg.weights)
-        spec = TASKS[cfg.task].scene_spec(cfg.seed) if cfg.task else kitchen.generate(cfg.seed)
-        self.robot = SimHSR(spec, SimConfig(render_hz=cfg.render_hz))
+        if robot is None:
+            sim = sim_robot(cfg)
+            robot, world = sim, world if world is not None else SimTaskWorld(sim, cfg.task)
+        assert world is not None
+        if not isinstance(robot, Stoppable):
+            raise SessionError(
+                "this robot cannot be stopped from the supervisor (it lacks robot.abilities.Stoppable: "
+                "stop_event, on_tick, emergency_stop); a Session runs only a robot it can stop"
+            )
+        self.robot: Robot = robot
+        self.world: TaskWorld = world
+        if isinstance(self.perceiver, TruthPerceiver):  # the truth is the task world's, whatever the robot
+            self.perceiver.source = self.world.known_scene
+        self.bus = EventBus()
+        try:  # opened once; the worker and the requests use it in turn, under the session's lock
+            self.library = DMPLibrary.open(cfg.library, any_thread=True)
+        except DMPLibraryReadOnlyError as e:  # its skills are still used; saving a demonstration says why not
+            self.library = DMPLibrary.open(cfg.library, readonly=True, any_thread=True)
+            self.bus.emit(EventKind.MESSAGE, text=f"{e}; taught skills cannot be saved in this session")
         self.control = RunControl(realtime=cfg.realtime)
         self.frames: list[np.ndarray] = []
         self._frame: np.ndarray | None = None
-        self.robot.on_frame.append(self._on_frame)
+        if isinstance(self.robot, StreamsFrames):
+            self.robot.on_frame.append(self._on_frame)
         self._planner = planner
         self._owns_backend = planner is None
         self.runs_dir = cfg.runs_dir or data_home() / "runs"
         self._lock = threading.RLock()
-        self._jobs: queue.Queue[tuple[Callable[..., None], tuple[Any, ...]] | None] = queue.Queue()
-        self._busy = False
-        self._idle = threading.Event()
-        self._idle.set()
-        self._worker = threading.Thread(target=self._work_loop, name="llmhrc-session", daemon=True)
-        self._worker.start()
-        self.state = "idle"
+        self._worker = Worker("llmhrc-session", self._on_crash)
+        self.state = State.IDLE
         self.command = ""
         self.run_id = ""
         self.log: RunLog | None = None
-        self.result: PlanResult | None = None
         self.plan: Plan | None = None
         self.verdict: Verdict | None = None
         self.question: Clarification | None = None
@@ -183,7 +140,6 @@ class Session:
         self.refusal: Refusal | None = None
         self._facts: tuple[Predicate, ...] = ()  # known at planning time besides the scene (knobs, doors)
         self.help: dict[str, Any] | None = None
-        self.outcome: RunOutcome | None = None
         self.success: bool | None = None
         self.reason = ""
         self.proposal: TeachProposal | None = None
@@ -191,12 +147,14 @@ class Session:
         self._teleop: BrowserTeleoperator | None = None
         self._lost = ""
         self._status: dict[tuple[int, int], str] = {}
-        self._snapshots: dict[int, object] = {}
+        self._snapshots: dict[int, object] = {}  # before each sub-task, where the robot can snapshot
         self._taught: set[int] = set()
         self._anyway = False  # the person chose to run a plan the feasibility check rejected
         self._resume_at: tuple[int, int] = (0, 0)
         self._last_scene: Scene | None = None  # the latest perceived scene
         self._plan_scene: Scene | None = None  # the scene the plan was made (and is checked) in
+        self._taught_skills: list[StoredSkill] | None = None  # the library's skills, decoded once
+        self._taught_version = -1  # the library's data_version they were read at
         self.bus.subscribe(self._track)
         self._start(lambda: self._on_frame(self.robot.camera_frame()))
         self.wait(60.0)
@@ -212,13 +170,19 @@ class Session:
             self._planner = make_planner(make_backend(), self._learned())
         return self._planner
 
-    def _learned(self) -> list:
-        with DMPLibrary.open(self.library.path, readonly=True) as lib:
-            return lib.learned()
+    def taught_skills(self) -> list[StoredSkill]:
+        """The DMP library's skills: read (and each DMP decoded) once, again only after the file changed."""
+        with self._lock:
+            version = self.library.version()
+            if self._taught_skills is None or version != self._taught_version:
+                self._taught_skills, self._taught_version = self.library.skills(), version
+            return list(self._taught_skills)
 
-    def _skills(self) -> dict:
-        with DMPLibrary.open(self.library.path, readonly=True) as lib:
-            return library_skills(lib)
+    def _learned(self) -> list[LearnedSkill]:
+        return [s.to_learned() for s in self.taught_skills()]
+
+    def _skills(self) -> dict[str, StoredSkill]:
+        return {s.name: s for s in self.taught_skills()}
 
     # ------------------------------------------------------------------ requests
 
@@ -235,7 +199,7 @@ class Session:
     def answer(self, choice: str) -> None:
         """Answer the planner's question with one of its choices; planning goes on."""
         with self._lock:
-            if self.state != "question" or self.question is None:
+            if self.state != State.QUESTION or self.question is None:
                 raise SessionError("there is no question to answer")
             if choice not in self.question.choices:
                 raise SessionError(f"{choice!r} is not one of {', '.join(self.question.choices)}")
@@ -251,9 +215,9 @@ class Session:
     def approve(self) -> None:
         """Run the plan under review (never one the feasibility check rejects: see :meth:`approve_anyway`)."""
         with self._lock:
-            if self.state not in ("review", "needs_help") or self.plan is None:
+            if self.state not in (State.REVIEW, State.NEEDS_HELP) or self.plan is None:
                 raise SessionError(f"no plan to run (the session is {self.state})")
-            blocked = self._blocked() if self.state == "review" else None
+            blocked = self._blocked() if self.state == State.REVIEW else None
             if blocked:
                 raise SessionError(
                     f"the plan is not feasible: {blocked}. Edit the plan or give another command; to run it all the "
@@ -264,9 +228,9 @@ class Session:
     def approve_anyway(self) -> None:
         """Run what the feasibility check doubts all the same: the plan under review, or the sub-task waiting."""
         with self._lock:
-            if self.state not in ("review", "needs_help") or self.plan is None:
+            if self.state not in (State.REVIEW, State.NEEDS_HELP) or self.plan is None:
                 raise SessionError("nothing is waiting for a decision")
-            if self.state == "review":
+            if self.state == State.REVIEW:
                 self._anyway = True
                 self.bus.emit(
                     EventKind.MESSAGE,
@@ -283,7 +247,7 @@ class Session:
     def skip(self) -> None:
         """Go on after the failed step."""
         with self._lock:
-            if self.state != "needs_help" or self.plan is None:
+            if self.state != State.NEEDS_HELP or self.plan is None:
                 raise SessionError("nothing to skip: no step has failed")
             i, j = self._resume_at
             nxt = (i, j + 1) if j + 1 < len(self.plan.subtasks[i].calls) else (i + 1, 0)
@@ -291,17 +255,17 @@ class Session:
 
     def pause(self) -> None:
         with self._lock:
-            if self.state not in ("running", "teaching"):
+            if self.state not in (State.RUNNING, State.TEACHING):
                 raise SessionError(f"nothing to pause (the session is {self.state})")
             self.control.pause()
-            self.state = "paused"
+            self.state = State.PAUSED
             self.bus.emit(EventKind.PAUSED, sim_time=round(self.robot.time, 3))
 
     def resume(self) -> None:
         with self._lock:
-            if self.state != "paused":
+            if self.state != State.PAUSED:
                 raise SessionError(f"nothing to resume (the session is {self.state})")
-            self.state = "teaching" if self._teaching is not None else "running"
+            self.state = State.TEACHING if self._teaching is not None else State.RUNNING
             self.control.resume()
             self.bus.emit(EventKind.RESUMED, sim_time=round(self.robot.time, 3))
 
@@ -313,18 +277,18 @@ class Session:
         """Emergency stop: hold at once; no motion until ``reset``."""
         self.control.emergency_stop()
         with self._lock:
-            if not self._busy:
-                self.state = "estopped"
+            if not self._worker.busy:
+                self.state = State.ESTOPPED
                 self.bus.emit(EventKind.ESTOPPED, latency_ms=None)
 
     def reset(self) -> None:
         """Clear a stop or an e-stop; the robot may move again (the plan stays for ``approve``)."""
         with self._lock:
-            if self._busy:
+            if self._worker.busy:
                 raise SessionError("the run is still ending; reset once it has stopped")
             self.control.reset()
-            if self.state in ("stopped", "estopped"):
-                self.state = "review" if self.plan is not None else "idle"
+            if self.state in (State.STOPPED, State.ESTOPPED):
+                self.state = State.REVIEW if self.plan is not None else State.IDLE
             self.bus.emit(EventKind.MESSAGE, text="stop cleared: the robot may move again")
 
     def edit_plan(self, kind: str, subtask: int, call: int | None = None, new: str | None = None) -> dict[str, Any]:
@@ -338,7 +302,7 @@ class Session:
         with self._lock:
             if self.plan is None:
                 raise PlanEditError("there is no plan to edit: submit a command first")
-            if self.state in ("running", "teaching", "planning"):
+            if self.state in (State.RUNNING, State.TEACHING, State.PLANNING):
                 raise PlanEditError(f"pause the run before editing the plan (it is {self.state})")
             if not 0 <= subtask < len(self.plan.subtasks):
                 raise PlanEditError(f"sub-task {subtask} does not exist (the plan has {len(self.plan.subtasks)})")
@@ -393,7 +357,10 @@ class Session:
         if who not in DEMONSTRATORS:
             raise SessionError(f"unknown demonstrator {who!r}: use one of {', '.join(DEMONSTRATORS)}")
         with self._lock:
-            if self.state not in ("needs_help", "review", "stopped", "done", "failed") or self.plan is None:
+            if (
+                self.state not in (State.NEEDS_HELP, State.REVIEW, State.STOPPED, State.DONE, State.FAILED)
+                or self.plan is None
+            ):
                 raise SessionError(f"teach when a step needs help or a plan is under review (now: {self.state})")
             k = self._resume_at[0] if subtask is None else subtask
             if not 0 <= k < len(self.plan.subtasks):
@@ -405,18 +372,18 @@ class Session:
             self._teleop = BrowserTeleoperator() if who == "browser" else None
             self.control.reset()
             self._start(self._teach_work, k, who)
-            self.state = "teaching"  # teleop messages are taken from now on
+            self.state = State.TEACHING  # teleop messages are taken from now on
 
     def teleop(self, message: str | bytes | dict) -> None:
         """One teleoperation message from the browser (see ``teleop.devices.parse_message``)."""
         t = self._teleop
-        if t is None or self.state not in ("teaching", "paused"):
+        if t is None or self.state not in (State.TEACHING, State.PAUSED):
             raise SessionError("not teaching with the browser: start teaching first")
         t.feed(message)
 
     def teleop_lost(self, why: str = "the browser disconnected") -> None:
         """The teleoperating browser went away mid-teach: the hand stops, nothing is saved."""
-        if self._teleop is None or self._teaching is None or self.state not in ("teaching", "paused"):
+        if self._teleop is None or self._teaching is None or self.state not in (State.TEACHING, State.PAUSED):
             return
         self._lost = why
         self.control.stop()
@@ -425,9 +392,9 @@ class Session:
         """End the demonstration (browser: as its 'done'); returns the proposal once fitted."""
         if self._teaching is None and self.proposal is None:
             raise SessionError(f"no demonstration to stop: start teaching first (the session is {self.state})")
-        if self._teleop is not None and self.state == "teaching":
+        if self._teleop is not None and self.state == State.TEACHING:
             self._teleop.feed({"done": True})
-        self._wait_state(("teach_review", "needs_help", "failed", "stopped"), 30.0)
+        self._wait_state((State.TEACH_REVIEW, State.NEEDS_HELP, State.FAILED, State.STOPPED), 30.0)
         if self.proposal is None:
             raise SessionError(f"no demonstration to save: {self.reason or 'teaching did not finish'}")
         return self.proposal.to_dict()
@@ -442,7 +409,7 @@ class Session:
         same skill taught again, and replaces it.
         """
         with self._lock:
-            if self.state != "teach_review" or self.proposal is None or self._teaching is None:
+            if self.state != State.TEACH_REVIEW or self.proposal is None or self._teaching is None:
                 raise SessionError("nothing to save: teach a sub-task first")
             proposal = self._checked_proposal(names or {}, replace)
             k = self._teaching
@@ -468,11 +435,12 @@ class Session:
             raise SessionError(
                 f"two segments of the demonstration would both be saved as {', '.join(twice)}: give each its own name"
             )
-        try:
-            with DMPLibrary.open(self.library.path) as lib:  # for writing: a read-only library is refused here
-                taken = set(lib.names())
-        except DMPLibraryError as e:
-            raise SessionError(f"{e}; the demonstration is kept") from None
+        if self.library.readonly:
+            raise SessionError(
+                f"the DMP library {self.library.path} is read-only for this session: the demonstration is kept, "
+                "but it cannot be saved here (give a library this user may write)"
+            )
+        taken = {s.name for s in self.taught_skills()}
         clash = [new for old, new in zip(suggested, chosen_names) if new in taken and new != old]
         if clash and not replace:
             raise SessionError(
@@ -486,7 +454,7 @@ class Session:
         with self._lock:
             if self._teaching is None and self.proposal is None:
                 raise SessionError(f"nothing to discard: no demonstration is being recorded or reviewed ({self.state})")
-        recording = self.state in ("teaching", "paused") and self._teaching is not None
+        recording = self.state in (State.TEACHING, State.PAUSED) and self._teaching is not None
         if recording:
             self._lost = "discarded by the user"
             self.control.stop()  # the demonstration ends unsaved (and says so)
@@ -498,21 +466,21 @@ class Session:
             self._teleop = None
             self._lost = ""
             self.control.reset()
-            self.state = "needs_help"
+            self.state = State.NEEDS_HELP
             if had_proposal and not recording:
                 self.bus.emit(EventKind.TEACH_DISCARDED, reason="discarded by the user; the library is unchanged")
 
-    def _wait_state(self, states: tuple[str, ...], timeout: float) -> None:
+    def _wait_state(self, states: tuple[State, ...], timeout: float) -> None:
         t_end = time.monotonic() + timeout
-        while self.state not in states and time.monotonic() < t_end and not self._idle.is_set():
+        while self.state not in states and time.monotonic() < t_end and not self._worker.idle.is_set():
             time.sleep(0.02)
-        self._idle.wait(max(0.0, t_end - time.monotonic()))
+        self._worker.idle.wait(max(0.0, t_end - time.monotonic()))
 
     # observing -----------------------------------------------------------------------------
 
-    def wait(self, timeout: float | None = None) -> str:
+    def wait(self, timeout: float | None = None) -> State:
         """Block until the worker is idle (a question, a review, help needed, the end); the state."""
-        self._idle.wait(timeout)
+        self._worker.idle.wait(timeout)
         return self.state
 
     def status(self) -> dict[str, Any]:
@@ -522,7 +490,7 @@ class Session:
                 "command": self.command,
                 "plan": self._plan_json() if self.plan is not None else None,
                 "feasible": None if self.verdict is None else self.verdict.feasible,
-                "blocked": self._blocked() if self.state == "review" else None,
+                "blocked": self._blocked() if self.state == State.REVIEW else None,
                 "reason": self.reason or (self.verdict.reason if self.verdict else ""),
                 "question": None
                 if self.question is None
@@ -543,20 +511,11 @@ class Session:
 
     def camera_jpeg(self) -> bytes | None:
         """The latest head-camera frame (detections drawn after a scan) as JPEG."""
-        frame = self._frame
-        if frame is None:
-            return None
-        from PIL import Image
-
-        buf = io.BytesIO()
-        Image.fromarray(frame).save(buf, format="JPEG", quality=80)
-        return buf.getvalue()
+        return None if self._frame is None else jpeg(self._frame)
 
     def close(self) -> None:
         self.control.stop()
-        self._jobs.put((self.robot.close, ()))  # the renderer is freed on the thread that made it
-        self._jobs.put(None)
-        self._worker.join(30.0)
+        self._worker.close(self.robot.close)  # the renderer is freed on the thread that made it
         self.library.close()
         if self._owns_backend and self._planner is not None:
             close = getattr(self._planner.backend, "close", None)
@@ -573,32 +532,23 @@ class Session:
 
     # ------------------------------------------------------------------ the worker
 
+    def _hold(self) -> None:
+        if isinstance(self.robot, HoldsStill):
+            self.robot.hold()
+
     def _require_idle(self, what: str) -> None:
-        if self._busy:
+        if self._worker.busy:
             raise SessionError(f"the session is {self.state}: stop it (or wait) before {what}")
 
     def _start(self, fn: Callable[..., None], *args: Any) -> None:
-        """Queue ``fn`` on the worker thread (one thread for the session's life: the robot's
-        renderer is bound to the thread that made it)."""
+        """Queue ``fn`` on the worker thread (one job at a time)."""
         self._require_idle("another request")
-        self._busy = True
-        self._idle.clear()
-        self._jobs.put((fn, args))
+        self._worker.start(fn, *args)
 
-    def _work_loop(self) -> None:
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
-            fn, args = job
-            try:
-                fn(*args)
-            except Exception as e:  # anything unforeseen ends the run, with the robot held
-                self.robot.hold()
-                self._finish_failed(f"{type(e).__name__}: {e}")
-            finally:
-                self._busy = False
-                self._idle.set()
+    def _on_crash(self, e: Exception) -> None:
+        """A job raised what nothing foresaw: the run ends, the robot held."""
+        self._hold()
+        self._finish_failed(f"{type(e).__name__}: {e}")
 
     def _new_run(self, command: str) -> None:
         if self.log is not None:
@@ -608,7 +558,7 @@ class Session:
         self.log = RunLog(self.runs_dir, self.run_id)
         self.bus.subscribe(self.log)
         self.command = command
-        self.result = self.plan = self.verdict = self.question = self.help = self.outcome = None
+        self.plan = self.verdict = self.question = self.help = None
         self.understood = self.refusal = None
         self.success, self.reason, self.proposal = None, "", None
         self._status, self._snapshots, self._taught, self._resume_at = {}, {}, set(), (0, 0)
@@ -633,24 +583,20 @@ class Session:
         for s in (self._plan_scene, self._last_scene):
             if s is not None:
                 return s
-        return true_scene(self.robot.world)
+        return self.world.known_scene()
 
     def _open_doors(self) -> tuple[str, ...]:
-        task = TASKS.get(self.config.task or "")
-        return task.open_doors() if task else ()
+        return self.world.open_doors()
 
     def _goal(self, command: str, scene: Scene) -> Goal:
-        task = TASKS.get(self.config.task or "")
-        if task is not None and command.strip().lower() == task.command:
-            return task.goal(scene)
-        return ()
+        return self.world.task_goal(command, scene)
 
     def _plan_work(self, command: str, understood: Understood | None = None) -> None:
-        self.state = "planning"
+        self.state = State.PLANNING
         t0 = time.perf_counter()
         scene = self._executor().perceive()
         self._last_scene = self._plan_scene = scene
-        self._facts = appliance_facts(self.robot.world)
+        self._facts = self.world.facts()
         self._annotate_scan()
         try:
             planner = self.planner
@@ -666,10 +612,10 @@ class Session:
             return
         if isinstance(out, Clarification):
             self.question = out
-            self.state = "question"
+            self.state = State.QUESTION
             self.bus.emit(EventKind.QUESTION, question=out.question, choices=list(out.choices))
             return
-        self.result, self.plan, self.verdict = out, out.plan, out.verdict
+        self.plan, self.verdict = out.plan, out.verdict
         self.understood = out.understood
         if out.understood is not None:
             u = out.understood
@@ -686,7 +632,7 @@ class Session:
             failed_at=list(v.failed_at) if v.failed_at else None,
             seconds=round(time.perf_counter() - t0, 2),
         )
-        self.state = "review"
+        self.state = State.REVIEW
         if self.config.auto_run:
             blocked = self._blocked()
             if blocked:
@@ -696,43 +642,44 @@ class Session:
 
     def _run_work(self, start: tuple[int, int]) -> None:
         assert self.plan is not None
-        self.state = "running"
+        self.state = State.RUNNING
         self.help = None
-        plan = self.plan
         ex = self._executor()
-        i0, j0 = start
-        for k in range(i0, len(plan.subtasks)):
-            j0 = j0 if k == i0 else 0
-            if j0 == 0:
-                self._snapshots[k] = self.robot.snapshot()
-            verdict = self._verdict()
-            at_k = verdict.failed_at is not None and verdict.failed_at[0] == k
-            if at_k and j0 == 0 and k not in self._taught and not self._anyway:
-                self._ask_help(k, None, verdict.reason)  # the robot does not try what the check says cannot work
-                return
-            out = ex.run(Plan(plan.subtasks[: k + 1], plan.goal), start=(k, j0))
-            self.outcome = out
-            self._last_scene = ex.scene
-            if out.status == "stopped":
-                self.state = "estopped" if self.control.emergency else "stopped"
-                self.reason = "stopped by the user; the robot holds"
-                return
-            if out.status == "needs_help":
-                at = out.failed_at or (k, None)
-                self._resume_at = (at[0], at[1] or 0)
-                self.help = {
-                    "subtask": at[0],
-                    "call": at[1],
-                    "reason": out.detail,
-                    "options": ["teach", "retry", "skip", "abort"],
-                }
-                self.state = "needs_help"
-                self.reason = out.detail
-                self._auto_teach(at[0])
-                return
-            j0 = 0
-        self.robot.settle(0.5)
+        out = ex.run(self.plan, start=start, before=self._gate)
+        self._last_scene = ex.scene
+        if out.status == "held":
+            assert out.failed_at is not None
+            self._ask_help(out.failed_at[0], None, out.detail)
+            return
+        if out.status == "stopped":
+            self.state = State.ESTOPPED if self.control.emergency else State.STOPPED
+            self.reason = "stopped by the user; the robot holds"
+            return
+        if out.status == "needs_help":
+            at = out.failed_at or (start[0], None)
+            self._resume_at = (at[0], at[1] or 0)
+            self.help = {
+                "subtask": at[0],
+                "call": at[1],
+                "reason": out.detail,
+                "options": ["teach", "retry", "skip", "abort"],
+            }
+            self.state = State.NEEDS_HELP
+            self.reason = out.detail
+            self._auto_teach(at[0])
+            return
+        if isinstance(self.robot, Settles):
+            self.robot.settle(0.5)
         self._finish_done()
+
+    def _gate(self, k: int) -> str | None:
+        """Before sub-task ``k`` starts: keep the scene to teach in; why to hold instead of trying it, if so."""
+        if isinstance(self.robot, Snapshots):
+            self._snapshots[k] = self.robot.snapshot()
+        v = self.verdict
+        if v is None or v.failed_at is None or v.failed_at[0] != k or k in self._taught or self._anyway:
+            return None
+        return v.reason  # the robot does not try what the check says cannot work
 
     def _blocked(self) -> str | None:
         """Why the plan must not run as it is: the feasibility check fails it at a step that no teaching fixes."""
@@ -760,7 +707,7 @@ class Session:
     def _ask_help(self, k: int, call: int | None, why: str) -> None:
         """Hold before sub-task ``k``, which the feasibility check says cannot work (``why``): teach it, or run it."""
         assert self.plan is not None
-        self.robot.hold()
+        self._hold()
         self._resume_at = (k, 0)
         if teach_task_for(self.plan.subtasks[k].description) is not None:
             reason, options = f"the basic library cannot do this: {why}", ["teach", "run anyway", "abort"]
@@ -768,7 +715,7 @@ class Session:
             reason, options = f"this step cannot work as planned: {why}", ["run anyway", "abort"]
         self.help = {"subtask": k, "call": call, "reason": reason, "options": options}
         self.reason = reason
-        self.state = "needs_help"
+        self.state = State.NEEDS_HELP
         self.bus.emit(EventKind.HELP_NEEDED, subtask=k, call=call, reason=reason, options=self.help["options"])
         self._auto_teach(k)
 
@@ -782,7 +729,7 @@ class Session:
         self._teaching = k
         self.control.reset()
         self._teach_work(k, "scripted")
-        if self.state != "teach_review" or self.proposal is None:
+        if self.state != State.TEACH_REVIEW or self.proposal is None:
             return True
         self._teaching = None
         self._save_work(k, self.proposal)
@@ -792,45 +739,50 @@ class Session:
         assert self.plan is not None
         task = teach_task_for(self.plan.subtasks[k].description)
         assert task is not None
-        self.state = "teaching"
+        self.state = State.TEACHING
         self.proposal = None
         if k in self._snapshots:  # the scene as it was before the sub-task (a person would close the door)
-            self.robot.restore(self._snapshots[k])  # type: ignore[arg-type]
+            assert isinstance(self.robot, Snapshots)
+            self.robot.restore(self._snapshots[k])
         self.bus.emit(EventKind.TEACH_STARTED, subtask=k, description=task.subtask, demonstrator=who)
-        teleop: Teleoperator = (
-            self._teleop
-            if who == "browser" and self._teleop
-            else make_demonstrator(who, self.robot, task, self.config.seed, 25.0)
-        )
         try:
+            if not isinstance(self.robot, Servoing):
+                raise DemonstrationError("this robot does not servo, so it cannot be teleoperated or taught")
+            teleop: Teleoperator = (
+                self._teleop
+                if who == "browser" and self._teleop
+                else make_demonstrator(who, self.robot, task, self.config.seed, 25.0)
+            )
             demo, scenes = record_demonstration(
                 self.robot,
                 teleop,
+                self.world.known_scene,
                 realtime=who != "scripted" or self.config.realtime > 0,
                 say=lambda m: self.bus.emit(EventKind.MESSAGE, text=m),
             )
             self.proposal = fit_demonstration(task, demo, scenes, [s.name for s in self._learned()])
         except DemonstrationError as e:
-            self.robot.hold()
+            self._hold()
             why = f"{self._lost}: {e}" if self._lost else str(e)
             self._teleop, self._teaching, self._lost = None, None, ""
             self.reason = why
             self.control.reset()
-            self.state = "needs_help"
+            self.state = State.NEEDS_HELP
             self.bus.emit(EventKind.TEACH_DISCARDED, reason=f"{why}; the library is unchanged")
             return
-        self.robot.hold()
-        self.state = "teach_review"
+        self._hold()
+        self.state = State.TEACH_REVIEW
         self.bus.emit(EventKind.MESSAGE, text=f"demonstration fitted: save as {', '.join(self.proposal.names)}?")
 
     def _save_work(self, k: int, proposal: TeachProposal) -> None:
         assert self.plan is not None
         try:
-            with DMPLibrary.open(self.library.path) as lib:
-                save_proposal(lib, proposal)
+            with self._lock:
+                save_proposal(self.library, proposal)
+                self._taught_skills = None  # read again, with what was just saved
         except DMPLibraryError as e:  # e.g. another process took the name meanwhile: keep the demonstration
             self._teaching = k
-            self.state = "teach_review"
+            self.state = State.TEACH_REVIEW
             self.reason = f"not saved: {e}"
             self.bus.emit(EventKind.MESSAGE, text=f"not saved: {e}; the demonstration is kept, save it again")
             return
@@ -870,23 +822,23 @@ class Session:
         assert self.plan is not None
         goal = self.plan.goal
         if goal:
-            ok, why = goal_holds(self.robot.world, goal)
+            ok, why = self.world.goal_holds(goal)
             self.success, self.reason = ok, why
         else:
             self.success, self.reason = True, ""
-        self.state = "done" if self.success else "failed"
+        self.state = State.DONE if self.success else State.FAILED
         self.bus.emit(EventKind.TASK_DONE, success=self.success, reason=self.reason, sim_time=round(self.robot.time, 2))
 
     def _refuse(self, refusal: Refusal) -> None:
         """End the run without moving: the command is not one to act on (the reason says why)."""
         self.refusal = refusal
-        self.state = "refused"
+        self.state = State.REFUSED
         self.reason = refusal.message()
         self.success = False
         self.bus.emit(EventKind.REFUSED, **refusal.to_json(), text=self.reason)
 
     def _finish_failed(self, reason: str) -> None:
-        self.state = "failed"
+        self.state = State.FAILED
         self.reason = reason
         self.success = False
         self.bus.emit(EventKind.TASK_FAILED, reason=reason)
@@ -899,60 +851,18 @@ class Session:
             self.frames.append(frame.rgb)
 
     def _annotate_scan(self) -> None:
-        last = getattr(self.perceiver, "last", None)
-        if last is None or not last.frames:
+        last = self.perceiver.last if isinstance(self.perceiver, ScanPerceiver) else None
+        drawn = annotated_scan(last) if last is not None else None
+        if drawn is None:
             return
-        from PIL import Image, ImageDraw
-
-        label_of = {id(p): n for n, p in last.labelled.items()}
-        k = len(last.frames) // 2
-        im = Image.fromarray(last.frames[k].rgb)
-        d = ImageDraw.Draw(im)
-        for p in last.detections_per_frame[k]:
-            d.rectangle(p.box, outline=(255, 40, 40), width=2)
-            d.text(
-                (p.box[0] + 2, max(0, p.box[1] - 11)), f"{label_of.get(id(p), p.cls)} {p.score:.2f}", fill=(255, 255, 0)
-            )
-        self._frame = np.asarray(im)
+        self._frame = drawn
         if self.config.keep_frames:
-            self.frames += [self._frame] * 5
+            self.frames += [drawn] * 5
 
     def _track(self, ev: Any) -> None:
         """Step statuses for the plan view, from the events."""
-        d = ev.data
-        if d.get("removal") or d.get("call") is None:
-            return
-        key = (int(d["subtask"]), int(d["call"]))
-        if ev.kind is EventKind.STEP_STARTED:
-            self._status[key] = "running"
-        elif ev.kind is EventKind.STEP_SUCCEEDED:
-            self._status[key] = "ok"
-        elif ev.kind is EventKind.STEP_FAILED:
-            self._status[key] = "failed"
+        track_step(self._status, ev)
 
     def _plan_json(self) -> dict[str, Any]:
         assert self.plan is not None
-        failed_at = self.verdict.failed_at if self.verdict else None
-        subtasks = []
-        for i, st in enumerate(self.plan.subtasks):
-            calls = [{"text": str(c), "status": self._status.get((i, j), "pending")} for j, c in enumerate(st.calls)]
-            states = {c["status"] for c in calls}
-            status = (
-                "failed"
-                if "failed" in states
-                else "running"
-                if "running" in states
-                else "ok"
-                if states == {"ok"}
-                else "pending"
-            )
-            subtasks.append(
-                {
-                    "description": st.description,
-                    "status": status,
-                    "calls": calls,
-                    "infeasible": bool(failed_at and failed_at[0] == i),
-                    "teachable": teach_task_for(st.description) is not None,
-                }
-            )
-        return {"subtasks": subtasks, "goal": [str(p) for p in self.plan.goal]}
+        return plan_view(self.plan, self.verdict, self._status)

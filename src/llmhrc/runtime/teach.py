@@ -30,6 +30,7 @@ import numpy as np
 from llmhrc.core import MotionCall, Pose, Scene, SubTask
 from llmhrc.core.goals import Goal, Predicate
 from llmhrc.dmp import CartesianDMP, PoseTrajectory, to_frame
+from llmhrc.robot.abilities import Servoing
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimConfig, SimHSR
 from llmhrc.robot.sim.tasks import TASKS, goal_holds
@@ -228,9 +229,18 @@ def _attempt_summary(records: list[CallRecord], ok: bool, why: str) -> str:
     return "the sub-task's goal holds" if ok else f"every call ran but the goal does not hold: {why}"
 
 
-def make_demonstrator(kind: str, robot: SimHSR, task: TeachTask, seed: int, rate_hz: float) -> Teleoperator:
-    """The teleoperator for ``kind`` (``scripted``: the simulated person; ``keyboard``: the terminal)."""
+def make_demonstrator(kind: str, robot: object, task: TeachTask, seed: int, rate_hz: float) -> Teleoperator:
+    """The teleoperator for ``kind`` (``scripted``: the simulated person; ``keyboard``: the terminal).
+
+    Raises:
+        DemonstrationError: the scripted demonstrator asked of a robot that is not the simulator.
+    """
     if kind == "scripted":
+        if not isinstance(robot, SimHSR):
+            raise DemonstrationError(
+                "the scripted demonstrator teaches the simulator only (it reads the simulated world); "
+                "teach this robot with the browser or keyboard demonstrator"
+            )
         return ScriptedDemonstrator(robot.world, task.id, seed=seed, rate_hz=rate_hz)
     if kind == "keyboard":
         return KeyboardTeleoperator()
@@ -292,7 +302,9 @@ def teach(
             if isinstance(demonstrator, str)
             else demonstrator
         )
-        demo, scenes = record_demonstration(robot, teleop, rate_hz=rate_hz, max_seconds=max_seconds, say=say)
+        demo, scenes = record_demonstration(
+            robot, teleop, lambda: true_scene(robot.world), rate_hz=rate_hz, max_seconds=max_seconds, say=say
+        )
         # 4. name and fit each segment in its target's frame; 5. save with the updated sequence
         proposal = fit_demonstration(task, demo, scenes, list(known))
         say(f"recorded {demo.duration:.1f} s ({len(demo)} samples) in {len(proposal.skills)} segment(s)")
@@ -373,15 +385,17 @@ def teach_task_for(subtask: str) -> TeachTask | None:
 
 
 def record_demonstration(
-    robot: SimHSR,
+    robot: Servoing,
     teleop: Teleoperator,
+    scene: Callable[[], Scene],
     *,
     rate_hz: float = DEFAULT_RATE_HZ,
     max_seconds: float = 180.0,
     realtime: bool | None = None,
     say: Callable[[str], None] = lambda _m: None,
 ) -> tuple[Demonstration, list[tuple[float, Scene]]]:
-    """Let ``teleop`` drive ``robot`` and record the hand; also the true scene at every tick.
+    """Let ``teleop`` drive ``robot`` and record the hand; also ``scene()`` at every tick (where the skill's
+    target was as the hand moved: the simulator's truth, or what a real robot's perception tracks).
 
     ``realtime`` (default: for a person, i.e. not the scripted demonstrator) paces the simulation to
     the wall clock.
@@ -395,7 +409,7 @@ def record_demonstration(
     last_status = [-1.0]
 
     def on_tick(st: TeleopState, _cmd: TeleopCommand) -> None:
-        scenes.append((st.time, true_scene(robot.world)))
+        scenes.append((st.time, scene()))
         if person and st.time - last_status[0] >= 1.0:  # a person needs to see where the hand is
             last_status[0] = st.time
             say(_status(robot, st))
@@ -467,12 +481,13 @@ def demonstration_trajectory(demo: Demonstration) -> PoseTrajectory:
     return PoseTrajectory(demo.times - demo.times[0], demo.positions, demo.quaternions, demo.gripper_command)
 
 
-def _status(robot: SimHSR, st: TeleopState) -> str:
-    doors = ", ".join(
-        f"{a} door {np.degrees(robot.world.joint(f'{a}_door')):.0f} deg" for a in robot.world.spec.appliances
-    )
+def _status(robot: Servoing, st: TeleopState) -> str:
     p = np.round(st.pose.p, 3).tolist()
-    return f"t={st.time:5.1f} s  hand {p}  gripper {st.gripper_width * 1000:.0f} mm  {doors}"
+    line = f"t={st.time:5.1f} s  hand {p}  gripper {st.gripper_width * 1000:.0f} mm"
+    if isinstance(robot, SimHSR):  # the simulator also knows its doors' angles
+        w = robot.world
+        line += "  " + ", ".join(f"{a} door {np.degrees(w.joint(f'{a}_door')):.0f} deg" for a in w.spec.appliances)
+    return line
 
 
 def _scene_at(scenes: list[tuple[float, Scene]], t: float) -> Scene:

@@ -518,12 +518,13 @@ class DMPLibrary:
     # opening -----------------------------------------------------------------------------------
 
     @classmethod
-    def open(cls, path: str | Path | None = None, *, readonly: bool = False) -> DMPLibrary:
+    def open(cls, path: str | Path | None = None, *, readonly: bool = False, any_thread: bool = False) -> DMPLibrary:
         """Open the library at ``path`` (default: :func:`default_path`).
 
         For writing (the default) a missing file is created, with its folder. ``readonly`` opens an existing
         file without creating or changing anything (a missing one is a :class:`LibraryNotFoundError`), and
-        also works on a file this user may not write.
+        also works on a file this user may not write. ``any_thread``: the connection may be used from other
+        threads than this one, one at a time (the caller serialises them, as the Session does).
         """
         p = (Path(path).expanduser() if path is not None else default_path()).absolute()
         if p.is_dir():
@@ -539,7 +540,7 @@ class DMPLibrary:
         if readonly:
             if size is None:
                 raise LibraryNotFoundError(p)
-            return cls(p, _connect_readonly(p), readonly=True)
+            return cls(p, _connect_readonly(p, any_thread), readonly=True)
         if size is not None and not _writable(p):
             raise DMPLibraryReadOnlyError(p, "this user may not write the file or its folder")
         if size is None:
@@ -548,7 +549,7 @@ class DMPLibrary:
             except OSError as e:
                 raise DMPLibraryError(f"cannot create the folder of the DMP library {p}: {e.strerror or e}") from None
         try:
-            conn = sqlite3.connect(p, isolation_level=None, timeout=BUSY_TIMEOUT_S)
+            conn = sqlite3.connect(p, isolation_level=None, timeout=BUSY_TIMEOUT_S, check_same_thread=not any_thread)
         except sqlite3.Error as e:
             raise DMPLibraryError(f"cannot open the DMP library {p}: {e}") from None
         try:
@@ -619,6 +620,11 @@ class DMPLibrary:
         with _guard(self.path):
             rows = self._conn.execute(f"SELECT {_SKILL_COLUMNS} FROM skills ORDER BY name").fetchall()
         return [self._from_row(r) for r in rows]
+
+    def version(self) -> int:
+        """A number that changes when another connection (another process) has changed the file since."""
+        with _guard(self.path):
+            return int(self._conn.execute("PRAGMA data_version").fetchone()[0])
 
     def learned(self) -> list[LearnedSkill]:
         """What the planner needs of every skill (no DMP is decoded)."""
@@ -930,7 +936,7 @@ def _writable(p: Path) -> bool:
     return os.access(p, os.W_OK) and os.access(p.parent, os.W_OK)
 
 
-def _connect_readonly(p: Path) -> sqlite3.Connection:
+def _connect_readonly(p: Path, any_thread: bool = False) -> sqlite3.Connection:
     """A connection that reads ``p`` and never writes it; an empty file reads as an empty library.
 
     SQLite reads a WAL-mode file only where it may create the -shm file beside it. Where this process
@@ -940,7 +946,9 @@ def _connect_readonly(p: Path) -> sqlite3.Connection:
     query = "mode=ro" if _writable(p) else "mode=ro&immutable=1"
     uri = "file:" + urllib.parse.quote(str(p)) + "?" + query
     try:
-        conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S)
+        conn = sqlite3.connect(
+            uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S, check_same_thread=not any_thread
+        )
     except sqlite3.Error as e:
         raise DMPLibraryError(f"cannot open the DMP library {p}: {e}") from None
     try:

@@ -51,10 +51,6 @@ def library_with(learned: Iterable[LearnedSkill] = ()) -> dict[str, SkillSpec]:
     return out
 
 
-def skill_table(learned: Iterable[LearnedSkill]) -> Mapping[str, LearnedSkill]:
-    return {s.name: s for s in learned}
-
-
 def skill_from_dict(d: Mapping[str, object]) -> LearnedSkill:
     """A declaration ``{"name", "description", "target", "effects": ["door_open(oven)"], "grasps"}``."""
     if not isinstance(d, Mapping):

@@ -1,10 +1,10 @@
-"""Run a teleoperator on the simulated HSR at a fixed rate, recording the demonstration.
+"""Run a teleoperator on a robot that servos (``robot.abilities.Servoing``) at a fixed rate, recording.
 
 Each tick the driver shows the teleoperator the robot's state, takes its velocity command (clipped
 to ``MAX_LINEAR`` / ``MAX_ANGULAR``), integrates it into a commanded grasp-site pose and hands that
-pose to ``SimHSR.servo`` (workspace clip, whole-body IK with joint limits, joint velocity limits).
-Where the robot could not follow (out of reach, too fast), the command is re-anchored to what it
-reached, so it never runs ahead of the hand.
+pose to the robot's ``servo`` (the simulated HSR's clips it to the workspace and solves whole-body
+IK within joint and velocity limits). Where the robot could not follow (out of reach, too fast),
+the command is re-anchored to what it reached, so it never runs ahead of the hand.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from llmhrc.core import Pose
 from llmhrc.core.geometry import axis_angle, rot_z
 from llmhrc.core.plan import GRIPPER_MAX_WIDTH
-from llmhrc.robot.sim.robot import CONTROL_DT, SimHSR
+from llmhrc.robot.abilities import Servoing
 from llmhrc.teleop.devices import MAX_ANGULAR, MAX_LINEAR, TeleopCommand, Teleoperator, TeleopState
 from llmhrc.teleop.recorder import Recorder
 
@@ -70,7 +70,7 @@ def to_world(cmd: TeleopCommand, base_yaw: float) -> tuple[np.ndarray, np.ndarra
 
 
 def drive(
-    robot: SimHSR,
+    robot: Servoing,
     teleop: Teleoperator,
     *,
     rate_hz: float = DEFAULT_RATE_HZ,
@@ -84,9 +84,9 @@ def drive(
     ``realtime`` paces the simulation to the wall clock (a person at the keyboard); otherwise it runs
     as fast as it can (the scripted demonstrator).
     """
-    dt = 1.0 / rate_hz
-    if abs(dt / CONTROL_DT - round(dt / CONTROL_DT)) > 1e-6 or dt < CONTROL_DT:
-        ms = CONTROL_DT * 1000
+    dt, control_dt = 1.0 / rate_hz, robot.control_dt
+    if abs(dt / control_dt - round(dt / control_dt)) > 1e-6 or dt < control_dt:
+        ms = control_dt * 1000
         raise ValueError(f"rate {rate_hz} Hz: the tick must be a multiple of {ms:.0f} ms (e.g. 20, 25 or 50 Hz)")
     rec = recorder or Recorder(rate_hz=rate_hz)
     cmd_pose = robot.commanded_pose()  # where the servos hold the hand: no jump at the first tick

@@ -99,6 +99,7 @@ class SupervisedSession(Protocol):
     def teach_discard(self) -> None: ...
     def status(self) -> dict[str, Any]: ...
     def camera_jpeg(self) -> bytes | None: ...
+    def taught_skills(self) -> list[Any]: ...
 
 
 # --- request bodies -------------------------------------------------------------------------------
@@ -485,26 +486,18 @@ def _control(session: SupervisedSession, verb: str) -> Callable[[], Any]:
 # --- the skills of the library ----------------------------------------------------------------------
 
 
-def _library_path(session: SupervisedSession) -> Path:
-    library = getattr(session, "library", None)
-    if library is None:
-        raise LlmhrcError("this session has no DMP library")
-    return Path(library.path)
-
-
 def _library_skills(session: SupervisedSession) -> list[Any]:
-    from llmhrc.skills.dmp_library import DMPLibrary
-
-    # SQLite connections belong to the thread that opened them: one of our own per request, read-only
-    with DMPLibrary.open(_library_path(session), readonly=True) as lib:
-        return lib.skills()
+    return session.taught_skills()  # the session's snapshot: no file is opened, no DMP decoded again
 
 
 def _library_skill(session: SupervisedSession, name: str) -> Any:
-    from llmhrc.skills.dmp_library import DMPLibrary
+    from llmhrc.skills.dmp_library import UnknownSkillError
 
-    with DMPLibrary.open(_library_path(session), readonly=True) as lib:
-        return lib.load(name)
+    skills = _library_skills(session)
+    for skill in skills:
+        if skill.name == name:
+            return skill
+    raise UnknownSkillError(name, [s.name for s in skills], getattr(getattr(session, "library", None), "path", ""))
 
 
 def _skill_summary(skill: Any) -> dict[str, Any]:
@@ -530,7 +523,7 @@ class _PlotCache:
         self._lock = threading.Lock()
 
     def path_for(self, skill: Any) -> Path:
-        from llmhrc.cli_dmp import plot_skill
+        from llmhrc.skills.plot import plot_skill
 
         key = hashlib.sha256(f"{skill.name}\0{skill.created}\0{skill.samples}".encode()).hexdigest()[:16]
         dest = self.folder / f"{skill.name}-{key}.png"

@@ -37,6 +37,8 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
+from llmhrc.core.config import config_path, setting
+
 ENV_VAR = "LLMHRC_TOKEN"
 MIN_TOKEN_LENGTH = 16
 MAX_TOKEN_LENGTH = 256
@@ -88,7 +90,8 @@ def read_token_file(path: Path) -> str:
 
 
 def resolve_token(token: str | None = None, token_file: Path | None = None) -> str:
-    """``token`` if given, else the one in ``token_file``, else ``LLMHRC_TOKEN``, else a fresh random one."""
+    """``token`` if given, else the one in ``token_file``, else ``LLMHRC_TOKEN``, else ``[ui] token`` of the
+    config file, else a fresh random one."""
     if token is not None:
         return check_token(token, "--token")
     if token_file is not None:
@@ -96,6 +99,9 @@ def resolve_token(token: str | None = None, token_file: Path | None = None) -> s
     env = os.environ.get(ENV_VAR)
     if env is not None:
         return check_token(env, ENV_VAR)
+    configured = setting("ui", "token")
+    if configured is not None:
+        return check_token(str(configured), f"[ui] token in {config_path()}")
     return secrets.token_urlsafe(24)
 
 

@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
+from llmhrc.core.config import setting
 from llmhrc.perception.detection import Detector
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "models" / "kitchen_yolov8n.onnx"
 
 
+ENV_WEIGHTS = "LLMHRC_YOLO_WEIGHTS"
+
+
 def default_weights() -> Path:
-    """``LLMHRC_YOLO_WEIGHTS`` if set, else the model shipped with llmhrc."""
-    env = os.environ.get("LLMHRC_YOLO_WEIGHTS")
-    return Path(env).expanduser() if env else DEFAULT_WEIGHTS
+    """``LLMHRC_YOLO_WEIGHTS``, else ``[perception] weights`` of the config file, else the shipped model."""
+    given = setting("perception", "weights", ENV_WEIGHTS)
+    return Path(str(given)).expanduser() if given else DEFAULT_WEIGHTS
 
 
 def make_detector(kind: str = "yolo", weights: Path | None = None, **kwargs: float | bool) -> Detector:

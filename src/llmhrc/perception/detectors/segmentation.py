@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from llmhrc.core import LlmhrcError
+from llmhrc.core.camera import CameraFrame
 from llmhrc.perception.detection import Detection, Detector
 
 MIN_PIXELS = 30
@@ -15,9 +16,9 @@ class SegmentationDetector(Detector):
 
     name = "segmentation"
 
-    def detect(self, frame: object) -> list[Detection]:
-        seg = getattr(frame, "segmentation", None)
-        instances = getattr(frame, "instances", None)
+    def detect(self, frame: CameraFrame) -> list[Detection]:
+        seg = frame.segmentation
+        instances = frame.instances
         if seg is None or instances is None:
             raise LlmhrcError(
                 "the segmentation detector needs a frame with instance segmentation "

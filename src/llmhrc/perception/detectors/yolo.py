@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from llmhrc.core.camera import CameraFrame
 from llmhrc.core.catalog import all_classes
 from llmhrc.perception.detection import Detection, Detector, WeightsError
 
@@ -154,5 +155,5 @@ class YoloOnnxDetector(Detector):
                 dets.append(Detection(self.classes[int(c)], tuple(float(v) for v in b), float(score[i])))  # type: ignore[arg-type]
         return sorted(dets, key=lambda d: -d.score)
 
-    def detect(self, frame: object) -> list[Detection]:
-        return self.detect_rgb(frame.rgb)  # type: ignore[attr-defined]
+    def detect(self, frame: CameraFrame) -> list[Detection]:
+        return self.detect_rgb(frame.rgb)

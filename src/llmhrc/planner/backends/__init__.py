@@ -18,12 +18,11 @@ from llmhrc.planner.backends.recorded import RecordedServer, Reply
 def make_backend(
     base_url: str | None = None, model: str | None = None, api_key: str | None = None, **embedded: object
 ) -> LLMBackend:
-    """The provider the flags and environment choose: a given server, else the embedded model."""
-    import os
-
+    """The provider the settings choose: a server (flag, environment or ``[llm] base_url``), else the embedded model."""
+    from llmhrc.core.config import setting
     from llmhrc.planner.backends.openai_compat import ENV_BASE_URL
 
-    if base_url or os.environ.get(ENV_BASE_URL):
+    if setting("llm", "base_url", ENV_BASE_URL, base_url):
         return OpenAICompatibleBackend(OpenAIConfig.from_env(base_url, model, api_key))
     return EmbeddedBackend(EmbeddedConfig(**embedded))  # type: ignore[arg-type]
 

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from llmhrc.core import RenderingUnavailableError
-from llmhrc.robot.base import CameraFrame
+from llmhrc.core.camera import CameraFrame
 from llmhrc.robot.sim import hsr_model
 
 # MuJoCo cameras look along -z with y up; the OpenCV optical frame looks along +z with y down

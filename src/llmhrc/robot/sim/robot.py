@@ -16,10 +16,12 @@ import mujoco
 import numpy as np
 
 from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
+from llmhrc.core.camera import CameraFrame
 from llmhrc.core.catalog import APPLIANCES, HANDLE_DEPTH, TABLE_HEIGHT, Kind, kind_of
 from llmhrc.core.geometry import axis_angle, mat_to_quat, rot_z, rotation_angle
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
-from llmhrc.robot.base import CameraFrame, PoseTrajectoryLike
+from llmhrc.robot.abilities import ServoStep
+from llmhrc.robot.base import PoseTrajectoryLike
 from llmhrc.robot.sim import hsr_model, kitchen
 from llmhrc.robot.sim.camera import HeadCamera
 from llmhrc.robot.sim.ik import WholeBodyIK
@@ -57,23 +59,6 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
-class ServoStep:
-    """What one teleoperation step (``SimHSR.servo``) reached.
-
-    Attributes:
-        pose: the grasp-site pose of the new joint targets.
-        converged: the IK reached the commanded pose (False: out of reach or clipped).
-        limited: a joint velocity limit shortened the step.
-        clipped: the commanded pose lay outside the workspace and was clipped to it.
-    """
-
-    pose: Pose
-    converged: bool
-    limited: bool
-    clipped: bool
-
-
-@dataclass(frozen=True)
 class SimSnapshot:
     """The simulation state ``SimHSR.snapshot`` saves (physics, run-time model changes, what is held)."""
 
@@ -100,6 +85,8 @@ class SimHSR:
         spec: the scene; see ``kitchen.generate``.
         config: robot settings.
     """
+
+    control_dt = CONTROL_DT  # the servo period: teleoperation ticks are multiples of it
 
     def __init__(self, spec: kitchen.SceneSpec, config: SimConfig | None = None) -> None:
         self.config = config or SimConfig()
@@ -968,20 +955,6 @@ class SimHSR:
         w.data.ctrl[w.act["head_tilt"]] = tilt
         self.settle(0.6)
         return MotionResult.success(f"pan {np.degrees(pan):.0f} deg, tilt {np.degrees(tilt):.0f} deg", self.time - t0)
-
-    def head_scan(
-        self, pans_deg: Sequence[float] = (-60.0, -30.0, 0.0, 30.0, 60.0), tilt_deg: float = -30.0
-    ) -> list[CameraFrame]:
-        """Sweep the head across the table and return one RGB-D frame per pan angle."""
-        frames = []
-        w = self.world
-        self.gaze = None
-        for pan in pans_deg:
-            w.data.ctrl[w.act["head_pan"]] = np.radians(pan)
-            w.data.ctrl[w.act["head_tilt"]] = np.radians(tilt_deg)
-            self.settle(0.6)
-            frames.append(self.camera_frame())
-        return frames
 
 
 def _interpolate(a: Pose, b: Pose, s: float) -> Pose:

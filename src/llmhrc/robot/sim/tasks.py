@@ -339,6 +339,12 @@ class TaskInstance:
     open_doors: tuple[str, ...]
 
 
+def task_of_command(command: str) -> SimTask | None:
+    """The paper's task whose command this is, word for word (case and outer spaces aside), or None."""
+    said = command.strip().lower()
+    return next((t for t in TASKS.values() if t.command == said), None)
+
+
 def instance(task_id: str, seed: int) -> TaskInstance:
     """The scene of ``task_id`` drawn with ``seed``, its true object list and its goal."""
     if task_id not in TASKS:

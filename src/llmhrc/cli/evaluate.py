@@ -6,11 +6,11 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 
-from llmhrc.cli_options import COUNT_MAX, WORKERS_MAX, finite
-from llmhrc.cli_planner import (
+from llmhrc.cli.common import (
+    COUNT_MAX,
+    WORKERS_MAX,
     ApiKey,
     BaseUrl,
     Examples,
@@ -22,10 +22,11 @@ from llmhrc.cli_planner import (
     Shots,
     SimilarityOpt,
     Threads,
-    _similarity,
+    console,
+    finite,
+    progress_bar,
+    similarity_choice,
 )
-
-console = Console(stderr=True)
 
 
 def _tasks(text: str | None) -> tuple[str, ...]:
@@ -95,7 +96,6 @@ def eval_command(
     Writes report.md (Tables I and II beside the paper's figures), trials.csv and plots into OUT.
     The embedded LLM server is started once and shared by the workers.
     """
-    from llmhrc.cli import _progress
     from llmhrc.core import LlmhrcError
     from llmhrc.evaluation.metrics import table_one
     from llmhrc.evaluation.report import write_report
@@ -136,7 +136,7 @@ def eval_command(
         mode=mode,
         shots=shots,
         examples=str(examples) if examples else None,
-        similarity=_similarity(similarity),
+        similarity=similarity_choice(similarity),
         max_tokens=max_tokens,
     )
     config = EvalConfig(
@@ -153,7 +153,7 @@ def eval_command(
                 "threads": threads}  # fmt: skip
     tally = {"done": 0, "ok": 0}
     try:
-        with _progress() as bar:
+        with progress_bar() as bar:
             job = bar.add_task("teaching and starting the LLM", total=None)
 
             def started(n: int) -> None:

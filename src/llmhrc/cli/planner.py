@@ -4,35 +4,36 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.syntax import Syntax
 from rich.table import Table
 
-from llmhrc.cli_options import COUNT_MAX, SEED_MAX, SHOTS_MAX, THREADS_MAX, TOKENS_MAX
+from llmhrc.cli.common import (
+    COUNT_MAX,
+    SEED_MAX,
+    SHOTS_MAX,
+    ApiKey,
+    BaseUrl,
+    Examples,
+    Gguf,
+    Lora,
+    MaxTokens,
+    Mode,
+    Model,
+    Shots,
+    SimilarityOpt,
+    Threads,
+    console,
+    fail,
+    out_console,
+    progress_bar,
+    provider_backend,
+    similarity_choice,
+)
 
-if TYPE_CHECKING:
-    from llmhrc.planner.examples import Similarity
-
-console = Console(stderr=True)
-out_console = Console()
-
-BaseUrl = Annotated[
-    str | None,
-    typer.Option(help="an OpenAI-compatible server, e.g. http://127.0.0.1:11434/v1 (env LLMHRC_LLM_BASE_URL); "
-    "unset: the embedded local model"),
-]  # fmt: skip
-Model = Annotated[str | None, typer.Option(help="model name at that server (env LLMHRC_LLM_MODEL)")]
-ApiKey = Annotated[str | None, typer.Option(help="API key (env LLMHRC_LLM_API_KEY)", show_default=False)]
-Gguf = Annotated[Path | None, typer.Option(help="embedded model: your own GGUF file (env LLMHRC_LLM_GGUF)")]
-Lora = Annotated[
-    str | None,
-    typer.Option(help="embedded model: a LoRA adapter GGUF, or 'none' (env LLMHRC_LLM_LORA; default: the shipped one)"),
-]
-Threads = Annotated[int, typer.Option(min=1, max=THREADS_MAX, help="embedded model: CPU threads")]
 Skills = Annotated[
     Path | None,
     typer.Option(help="learned skills the planner may use: a JSON list of declarations, or 'paper' for the "
@@ -44,50 +45,13 @@ LibraryOpt = Annotated[
         "--library", help="a DMP library (SQLite, `llmhrc teach` writes it) whose taught skills the planner uses"
     ),
 ]
-Mode = Annotated[
-    str,
-    typer.Option(
-        help="goal: the model states the goal and a search plans; skills: it picks sub-task templates; "
-        "motions: it writes motion calls"
-    ),
-]
-Examples = Annotated[
-    Path | None,
-    typer.Option(help="solved commands for few-shot retrieval (a corpus file); default: the shipped training split"),
-]
-Shots = Annotated[
-    int | None,
-    typer.Option(
-        min=0,
-        max=SHOTS_MAX,
-        help="how many nearest examples to show (0: zero-shot; default 0 with the shipped adapter, else 3)",
-    ),
-]
-SimilarityOpt = Annotated[str, typer.Option(help="how examples are ranked: minilm (sentence embedding) or trigram")]
 GENERIC_SCENE_TASK = "put_stack"  # its scenes hold an apple, a plate, cups and every appliance
-MaxTokens = Annotated[
-    int | None,
-    typer.Option(
-        min=16,
-        max=TOKENS_MAX,
-        help="answer budget in tokens (default: what the plan schema's bounds need); longer = truncated",
-    ),
-]
-
-
-def provider_backend(
-    base_url: str | None, model: str | None, api_key: str | None, gguf: Path | None, threads: int, lora: str | None
-):
-    """The LLM backend the provider flags choose (the embedded model when none is given)."""
-    from llmhrc.planner.backends import make_backend
-
-    return make_backend(base_url, model, api_key, gguf=gguf, threads=threads, lora=lora)
 
 
 def _skills(path: Path | None, library: Path | None = None):
     from llmhrc.core import LlmhrcError
-    from llmhrc.evaluation.planning import paper_skills
     from llmhrc.skills.learned import load_skill_declarations
+    from llmhrc.skills.paper import paper_skills
 
     out = []
     try:
@@ -111,7 +75,7 @@ def _planner(backend, learned, max_tokens, mode, examples, shots, similarity):
 
     try:
         return make_planner(backend, learned, mode=mode, shots=shots, examples=examples,
-                            similarity=_similarity(similarity), max_tokens=max_tokens)  # fmt: skip
+                            similarity=similarity_choice(similarity), max_tokens=max_tokens)  # fmt: skip
     except (FileNotFoundError, ValueError) as e:
         raise typer.BadParameter(str(e)) from None
 
@@ -124,11 +88,6 @@ def _emit(doc: dict, out: Path | None, as_json: bool) -> bool:
     if as_json:
         out_console.print_json(json.dumps(doc))
     return as_json
-
-
-def _fail(e: Exception) -> typer.Exit:
-    console.print(f"[red]error:[/] {escape(str(e))}")
-    return typer.Exit(2)
 
 
 def plan(
@@ -170,11 +129,11 @@ def plan(
     from llmhrc.planner.feasibility import check
     from llmhrc.planner.schema import plan_to_json
     from llmhrc.planner.understanding import Refusal
-    from llmhrc.robot.sim.tasks import TASKS, instance
+    from llmhrc.robot.sim.tasks import TASKS, instance, task_of_command
     from llmhrc.skills import library_with
 
-    matched = next((t.id for t in TASKS.values() if t.command == command.strip().lower()), None)
-    task_id = task or matched or GENERIC_SCENE_TASK
+    matched = task_of_command(command)
+    task_id = task or (matched.id if matched else GENERIC_SCENE_TASK)
     if task_id not in TASKS:
         raise typer.BadParameter(f"unknown task {task_id!r}; choose one of: {', '.join(TASKS)}")
     inst = instance(task_id, seed)
@@ -199,7 +158,7 @@ def plan(
     except (LlmhrcError, ValueError) as e:
         if as_json:
             out_console.print_json(json.dumps({"command": command, "executable": False, "error": str(e)}))
-        raise _fail(e) from None
+        raise fail(e) from None
     if isinstance(out, Refusal):
         if as_json:
             out_console.print_json(json.dumps({"command": command, "executable": False, "refusal": out.to_json()}))
@@ -280,7 +239,6 @@ def plan_eval(
     similarity: SimilarityOpt = "minilm",
 ) -> None:
     """Plan every command of a set and score goal accuracy, refusals, executability, feasibility and latency."""
-    from llmhrc.cli import _progress
     from llmhrc.core import LlmhrcError
     from llmhrc.evaluation.planning import default_commands, evaluate_case, load_commands, summarise
 
@@ -293,7 +251,7 @@ def plan_eval(
     learned = _skills(skills, library)
     results = []
     try:
-        with provider_backend(base_url, model, api_key, gguf, threads, lora) as backend, _progress() as bar:
+        with provider_backend(base_url, model, api_key, gguf, threads, lora) as backend, progress_bar() as bar:
             planner = _planner(backend, learned, max_tokens, mode, examples, shots, similarity)
             job = bar.add_task("planning", total=len(cases))
             for case in cases:
@@ -301,7 +259,7 @@ def plan_eval(
                 bar.advance(job)
             provider = getattr(backend, "model_name", None) or getattr(getattr(backend, "config", None), "model", "")
     except LlmhrcError as e:
-        raise _fail(e) from None
+        raise fail(e) from None
     doc = summarise(results, commands=str(path), provider=str(provider), skills=[s.name for s in learned])
     if _emit(doc, out, as_json):
         return
@@ -329,14 +287,6 @@ def _corpus_dir() -> Path:
     from llmhrc.core.paths import data_home
 
     return data_home() / "corpus"
-
-
-def _similarity(name: str) -> Similarity:
-    from llmhrc.planner.examples import SIMILARITIES
-
-    if name not in SIMILARITIES:
-        raise typer.BadParameter(f"--similarity must be one of {', '.join(SIMILARITIES)}, not {name!r}")
-    return name  # type: ignore[return-value]
 
 
 def shipped_heldout() -> Path:
@@ -369,17 +319,16 @@ def planner_corpus(
     ] = False,
 ) -> None:
     """Generate the command corpus: task families, compositions and refusals in many phrasings over random scenes."""
-    from llmhrc.cli import _progress
     from llmhrc.evaluation.corpus import write
-    from llmhrc.evaluation.planning import paper_skills
     from llmhrc.evaluation.refusals import mixed
     from llmhrc.planner.examples import shipped_examples
+    from llmhrc.skills.paper import paper_skills
 
     folder = out or _corpus_dir()
     learned = list(paper_skills())
     jobs = (("train", train, refusals, False), ("heldout", heldout, 0, True), ("ood", 0, ood, True))
     shipped = {"train": shipped_examples(), "heldout": shipped_heldout(), "ood": shipped_ood()}
-    with _progress() as bar:
+    with progress_bar() as bar:
         counts = {}
         for name, n, r, held in jobs:
             job = bar.add_task(name, total=n + r)
@@ -409,7 +358,9 @@ def planner_baseline(
     train = train or shipped_examples()
     if not train.is_file():
         raise typer.BadParameter(f"{train} does not exist: run `llmhrc planner corpus` first")
-    doc = score_baseline(RetrievalBaseline.from_file(train, _similarity(similarity)), heldout or shipped_heldout())
+    doc = score_baseline(
+        RetrievalBaseline.from_file(train, similarity_choice(similarity)), heldout or shipped_heldout()
+    )
     if _emit(doc, out, as_json):
         return
     t = Table("family", "n", "exact", "feasible", title="no-LLM baseline on the held-out split")
@@ -451,7 +402,6 @@ def planner_train(
     `--lora FILE` (env LLMHRC_LLM_LORA); written to the default path, it becomes the
     embedded default.
     """
-    from llmhrc.cli import _progress
     from llmhrc.core import LlmhrcError
     from llmhrc.planner.backends.embedded import shipped_adapter
     from llmhrc.planner.training import TrainConfig, cpu_has_bf16, export_gguf, train_adapter
@@ -460,11 +410,11 @@ def planner_train(
     out = out or _corpus_dir().parent / "planner-lora"
     if mode not in ("goal", "skills", "motions"):
         raise typer.BadParameter(f"--mode must be goal, skills or motions, not {mode!r}")
-    cfg = TrainConfig(mode=mode, shots=shots, similarity=_similarity(similarity), steps=steps, batch=batch, lr=lr,
+    cfg = TrainConfig(mode=mode, shots=shots, similarity=similarity_choice(similarity), steps=steps, batch=batch, lr=lr,
                       rank=rank, alpha=2 * rank, seed=seed, threads=threads,
                       bf16=cpu_has_bf16() if bf16 is None else bf16, resume=resume)  # fmt: skip
     try:
-        with _progress() as bar:
+        with progress_bar() as bar:
             job = bar.add_task("LoRA steps", total=steps)
             report = train_adapter(
                 train,
@@ -474,7 +424,7 @@ def planner_train(
             )
         target = export_gguf(out, gguf_out or shipped_adapter())
     except LlmhrcError as e:
-        raise _fail(e) from None
+        raise fail(e) from None
     console.print(
         f"trained {steps} steps on {report['seen']} examples in "
         f"{report['train_s']:.0f} s (final loss {report['final_loss']:.3f}); adapter: {target}"

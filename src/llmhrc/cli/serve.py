@@ -7,14 +7,21 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 
-from llmhrc.cli_options import SEED_MAX, finite
-from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Model, Threads, provider_backend
-
-console = Console(stderr=True)
-DETECTORS = ("yolo", "segmentation", "truth")
+from llmhrc.cli.common import (
+    SEED_MAX,
+    ApiKey,
+    BaseUrl,
+    Gguf,
+    Lora,
+    Model,
+    Threads,
+    check_task,
+    console,
+    finite,
+    provider_backend,
+)
 
 
 def serve(
@@ -61,11 +68,12 @@ def serve(
     machine's name and --allow-host names, and refuses state changes sent from other sites' pages.
     """
     from llmhrc.core.errors import LlmhrcError
+    from llmhrc.runtime.setup import DETECTORS
     from llmhrc.ui.auth import allowed_hosts, resolve_token
 
     if detector not in DETECTORS:
         raise typer.BadParameter(f"unknown detector {detector!r}; choose one of: {', '.join(DETECTORS)}")
-    _check_task(task)
+    check_task(task)
     if token is not None and token_file is not None:
         raise typer.BadParameter("give the token once: --token or --token-file, not both")
     try:
@@ -86,7 +94,8 @@ def serve(
 
     import uvicorn
 
-    from llmhrc.runtime.session import Session, SessionConfig
+    from llmhrc.runtime.session import Session
+    from llmhrc.runtime.setup import SessionConfig
     from llmhrc.ui import create_app
 
     console.print(f"starting the session: task {task}, scene {seed}, detector {detector} …")
@@ -114,13 +123,6 @@ def serve(
     finally:
         session.close()
         backend.close()
-
-
-def _check_task(task: str) -> None:
-    from llmhrc.robot.sim.tasks import TASKS
-
-    if task not in TASKS:
-        raise typer.BadParameter(f"unknown task {task!r}; choose one of: {', '.join(TASKS)}")
 
 
 def _check_address(host: str, port: int) -> None:

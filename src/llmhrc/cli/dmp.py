@@ -8,17 +8,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
-if TYPE_CHECKING:
-    import numpy as np
+from llmhrc.cli.common import console, fail, out_console
 
-    from llmhrc.dmp import PoseTrajectory
+if TYPE_CHECKING:
     from llmhrc.skills.dmp_library import DMPLibrary, StoredSkill
 
-console = Console(stderr=True)
-out_console = Console()
 
 dmp_app = typer.Typer(
     help="The DMP library: skills taught by demonstration and the updated sub-task sequences.",
@@ -31,15 +27,6 @@ Library = Annotated[
     "config file, or LLMHRC_HOME/dmp_library.sqlite)"),
 ]  # fmt: skip
 Name = Annotated[str, typer.Argument(help="the skill's name, e.g. open_oven_handle")]
-DIMENSIONS = ("x", "y", "z", "gripper")
-Curves = list["np.ndarray | None"]  # x, y, z, gripper (None: not recorded)
-
-
-def _fail(e: Exception) -> typer.Exit:
-    from rich.markup import escape
-
-    console.print(f"[red]error:[/] {escape(str(e))}", highlight=False)
-    return typer.Exit(2)
 
 
 def _open(library: Path | None, *, readonly: bool = False) -> DMPLibrary:
@@ -50,7 +37,7 @@ def _open(library: Path | None, *, readonly: bool = False) -> DMPLibrary:
     try:
         return DMPLibrary.open(library, readonly=readonly)
     except LlmhrcError as e:
-        raise _fail(e) from None
+        raise fail(e) from None
 
 
 def _load(lib: DMPLibrary, name: str) -> StoredSkill:
@@ -59,7 +46,7 @@ def _load(lib: DMPLibrary, name: str) -> StoredSkill:
     try:
         return lib.load(name)
     except LlmhrcError as e:
-        raise _fail(e) from None
+        raise fail(e) from None
 
 
 def _rollout_error_mm(skill: StoredSkill) -> float:
@@ -105,13 +92,13 @@ def list_skills(
     except LibraryNotFoundError as e:  # nothing taught yet: an empty list, and no file made
         skills, path = [], e.path
     except LlmhrcError as e:
-        raise _fail(e) from None
+        raise fail(e) from None
     else:
         with lib:
             try:
                 skills = lib.skills()
             except LlmhrcError as e:
-                raise _fail(e) from None
+                raise fail(e) from None
             path = lib.path
     if as_json:
         sys.stdout.write(json.dumps([_summary(s) for s in skills]) + "\n")
@@ -182,95 +169,17 @@ def plot(
 ) -> None:
     """Plot the demonstration against the DMP's rollout: x, y, z and the gripper over time, as a PNG."""
     if renderer not in ("auto", "matplotlib", "pillow"):
-        raise _fail(ValueError(f"--renderer must be auto, matplotlib or pillow, not {renderer!r}"))
+        raise fail(ValueError(f"--renderer must be auto, matplotlib or pillow, not {renderer!r}"))
     with _open(library, readonly=True) as lib:
         skill = _load(lib, name)
     dest = out or Path(f"{skill.name}.png")
+    from llmhrc.skills.plot import plot_skill
+
     try:
         used = plot_skill(skill, dest, renderer)
     except (OSError, ImportError) as e:
-        raise _fail(ValueError(f"cannot write the plot {dest}: {e}")) from None
+        raise fail(ValueError(f"cannot write the plot {dest}: {e}")) from None
     console.print(f"wrote {dest.resolve()} (demonstration vs DMP rollout, drawn with {used})", highlight=False)
-
-
-def _series(traj: PoseTrajectory, t0: float = 0.0) -> tuple[np.ndarray, Curves]:
-    return traj.times - t0, [traj.positions[:, 0], traj.positions[:, 1], traj.positions[:, 2], traj.gripper]
-
-
-def plot_skill(skill: StoredSkill, dest: Path, renderer: str = "auto") -> str:
-    """Draw ``skill``'s demonstration vs its rollout into ``dest`` (PNG); returns the renderer used."""
-    rollout = skill.dmp.rollout()
-    demo_t, demo_y = _series(skill.demo, float(skill.demo.times[0]))
-    dmp_t, dmp_y = _series(rollout)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    if renderer in ("auto", "matplotlib"):
-        try:
-            _plot_matplotlib(skill.name, demo_t, demo_y, dmp_t, dmp_y, dest)
-            return "matplotlib"
-        except ImportError:
-            if renderer == "matplotlib":
-                raise
-    _plot_pillow(skill.name, demo_t, demo_y, dmp_t, dmp_y, dest)
-    return "Pillow"
-
-
-def _plot_matplotlib(
-    title: str, demo_t: np.ndarray, demo_y: Curves, dmp_t: np.ndarray, dmp_y: Curves, dest: Path
-) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 6), dpi=100)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(2, 2, sharex=True)
-    for ax, dim, d, r in zip(axes.flat, DIMENSIONS, demo_y, dmp_y):
-        if d is None or r is None:
-            ax.text(0.5, 0.5, "no gripper recorded", ha="center", va="center", transform=ax.transAxes)
-        else:
-            ax.plot(demo_t, d, label="demonstration", color="tab:blue")
-            ax.plot(dmp_t, r, label="DMP rollout", color="tab:orange", linestyle="--")
-            ax.legend(loc="best", fontsize=8)
-        ax.set_title(dim)
-        ax.set_ylabel("m")
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(dest, format="png")
-
-
-def _plot_pillow(title: str, demo_t: np.ndarray, demo_y: Curves, dmp_t: np.ndarray, dmp_y: Curves, dest: Path) -> None:
-    import numpy as np
-    from PIL import Image, ImageDraw
-
-    w, h, pad = 900, 600, 40
-    img = Image.new("RGB", (w, h), "white")
-    draw = ImageDraw.Draw(img)
-    draw.text((pad, 10), f"{title}: demonstration (blue) vs DMP rollout (orange)", fill="black")
-    cell_w, cell_h = (w - pad) // 2, (h - pad) // 2
-    for k, (dim, d, r) in enumerate(zip(DIMENSIONS, demo_y, dmp_y)):
-        x0, y0 = pad // 2 + (k % 2) * cell_w + 50, pad + (k // 2) * cell_h + 20
-        x1, y1 = x0 + cell_w - 80, y0 + cell_h - 60
-        draw.rectangle((x0, y0, x1, y1), outline="gray")
-        draw.text((x0, y0 - 14), dim, fill="black")
-        if d is None or r is None:
-            draw.text(((x0 + x1) // 2 - 50, (y0 + y1) // 2), "no gripper recorded", fill="black")
-            continue
-        lo = float(min(d.min(), r.min()))
-        hi = float(max(d.max(), r.max()))
-        if hi - lo < 1e-9:
-            lo, hi = lo - 1e-3, hi + 1e-3
-        t_end = float(max(demo_t[-1], dmp_t[-1])) or 1.0
-        draw.text((x0 - 48, y0), f"{hi:.3f}", fill="black")
-        draw.text((x0 - 48, y1 - 10), f"{lo:.3f}", fill="black")
-        draw.text((x1 - 40, y1 + 4), f"{t_end:.2f} s", fill="black")
-        # the demonstration drawn wider, so that it still shows where the rollout lies on top of it
-        for t, v, colour, width in ((demo_t, d, (31, 119, 180), 5), (dmp_t, r, (255, 127, 14), 2)):
-            px = x0 + (np.asarray(t) / t_end) * (x1 - x0)
-            py = y1 - (np.asarray(v) - lo) / (hi - lo) * (y1 - y0)
-            draw.line(list(zip(px.tolist(), py.tolist())), fill=colour, width=width)
-    img.save(dest, format="PNG")
 
 
 @dmp_app.command("delete")
@@ -285,14 +194,14 @@ def delete(
     with _open(library) as lib:
         try:
             if name not in lib:
-                raise _fail(_unknown(lib, name))
+                raise fail(_unknown(lib, name))
             if not yes:
                 if not sys.stdin.isatty():
-                    raise _fail(ValueError(f"deleting {name!r} needs a confirmation: run it again with --yes"))
+                    raise fail(ValueError(f"deleting {name!r} needs a confirmation: run it again with --yes"))
                 typer.confirm(f"delete skill {name!r} from {lib.path}?", abort=True)
             dropped = lib.delete(name)
         except LlmhrcError as e:
-            raise _fail(e) from None
+            raise fail(e) from None
     console.print(f"deleted {name}", highlight=False)
     for subtask in dropped:
         console.print(f"  dropped the stored sequence of sub-task {subtask!r}, which called it", highlight=False)
@@ -317,7 +226,7 @@ def rename(
         try:
             lib.rename(old, new)
         except LlmhrcError as e:
-            raise _fail(e) from None
+            raise fail(e) from None
     console.print(f"renamed {old} to {new}", highlight=False)
 
 
@@ -333,7 +242,7 @@ def export(
         try:
             written = lib.export(folder)
         except LlmhrcError as e:
-            raise _fail(e) from None
+            raise fail(e) from None
     console.print(f"exported {len(written)} skill(s) to {folder.resolve()}", highlight=False)
 
 
@@ -350,6 +259,6 @@ def import_(
         try:
             names = lib.import_(paths, replace=replace)
         except LlmhrcError as e:
-            raise _fail(e) from None
+            raise fail(e) from None
         path = lib.path
     console.print(f"imported {len(names)} skill(s) into {path}: {', '.join(names)}", highlight=False)

@@ -8,19 +8,28 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.prompt import Prompt
 from rich.table import Table
 
-from llmhrc.cli_options import SEED_MAX, finite
-from llmhrc.cli_planner import ApiKey, BaseUrl, Gguf, Lora, Mode, Model, Threads, provider_backend
+from llmhrc.cli.common import (
+    SEED_MAX,
+    ApiKey,
+    BaseUrl,
+    Gguf,
+    Lora,
+    Mode,
+    Model,
+    Threads,
+    console,
+    finite,
+    provider_backend,
+)
 
 if TYPE_CHECKING:
     from llmhrc.runtime.events import Event
     from llmhrc.runtime.session import Session
 
-console = Console(stderr=True)
 
 STYLE = {
     "step_succeeded": "green",
@@ -81,7 +90,7 @@ def drive_session(
     A plan the feasibility check rejects (at a step no teaching fixes) is never run, ``yes`` or not,
     unless ``run_infeasible``; the state is then ``review``.
     """
-    from llmhrc.runtime.session import SessionError
+    from llmhrc.runtime.setup import SessionError
 
     session.submit(command)
     while True:
@@ -213,11 +222,12 @@ def run(
     from llmhrc import media
     from llmhrc.core import LlmhrcError
     from llmhrc.planner.defaults import make_planner
-    from llmhrc.robot.sim.tasks import TASKS
-    from llmhrc.runtime.session import Session, SessionConfig
+    from llmhrc.robot.sim.tasks import task_of_command
+    from llmhrc.runtime.session import Session
+    from llmhrc.runtime.setup import SessionConfig
 
-    matched = next((t.id for t in TASKS.values() if t.command == command.strip().lower()), None)
-    task_id = task or matched or "warm_up_apple"
+    matched = task_of_command(command)
+    task_id = task or (matched.id if matched else "warm_up_apple")
     cfg = SessionConfig(
         task=task_id,
         seed=seed,

@@ -1,0 +1,141 @@
+"""What a Session is set up with: its configuration, its perceiver, its robot and what it knows of the
+task beyond what perception sees (a ``TaskWorld``), and the error for a bad set-up.
+
+By default the robot is the simulated HSR in the configured task's kitchen and the task world reads
+the simulator; a Session given its own robot is given its own task world too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
+
+from llmhrc.core import LlmhrcError, Scene
+from llmhrc.core.goals import Goal, Predicate
+from llmhrc.runtime.perceive import Perceiver, ScanPerceiver, TruthPerceiver
+
+if TYPE_CHECKING:
+    from llmhrc.robot.sim.robot import SimHSR
+
+DETECTORS = ("yolo", "segmentation", "truth")
+DEMONSTRATORS = ("scripted", "browser", "keyboard")
+
+
+class SessionError(LlmhrcError):
+    """A request the session cannot take in its current state (the message says why and what to do)."""
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """What a session runs on.
+
+    Attributes:
+        task: the simulated task whose scene (and goal, for its own command) to use; None: a
+            generic kitchen of ``seed``.
+        detector: ``yolo`` (default), ``segmentation`` (the simulator's masks) or ``truth``.
+        library: the DMP library file (default: the user's, see ``skills.dmp_library``).
+        runs_dir: where run logs go (default: ``<data folder>/runs``).
+        realtime: pace the simulation to the wall clock (1.0) for a person watching; 0: fast.
+        auto_run: approve plans and teach (with the scripted demonstrator) without asking.
+        demonstrator: who teaches: ``scripted``, ``browser`` or ``keyboard``.
+        render_hz: head-camera frames per simulated second for the view and the video.
+        keep_frames: keep every frame for a video (``frames``).
+    """
+
+    task: str | None = "warm_up_apple"
+    seed: int = 0
+    detector: str = "yolo"
+    weights: Path | None = None
+    library: Path | None = None
+    runs_dir: Path | None = None
+    realtime: float = 0.0
+    auto_run: bool = False
+    demonstrator: str = "scripted"
+    render_hz: float = 5.0
+    keep_frames: bool = False
+
+
+def make_perceiver(detector: str, weights: Path | None = None) -> Perceiver:
+    """The perceiver for ``detector`` (one of ``DETECTORS``)."""
+    if detector == "truth":
+        return TruthPerceiver()
+    if detector not in DETECTORS:
+        raise SessionError(f"unknown detector {detector!r}: use one of {', '.join(DETECTORS)}")
+    from llmhrc.perception.detectors import make_detector
+
+    # tiled detection: objects far across the table are too small for the model's 320 px input
+    tiled = {"tiles": True} if detector == "yolo" else {}
+    return ScanPerceiver(make_detector(detector, weights, **tiled))
+
+
+class TaskWorld(Protocol):
+    """What the Session knows of the task beyond what perception sees."""
+
+    def facts(self) -> tuple[Predicate, ...]:
+        """What holds now that the camera cannot see (a knob turned on, a door open)."""
+        ...
+
+    def open_doors(self) -> tuple[str, ...]:
+        """The appliances whose doors the task starts with open."""
+        ...
+
+    def task_goal(self, command: str, scene: Scene) -> Goal:
+        """The task's own goal when ``command`` is the task's command, else nothing (the planner states one)."""
+        ...
+
+    def goal_holds(self, goal: Goal) -> tuple[bool, str]:
+        """Whether ``goal`` holds in the world now; the reasons where it does not."""
+        ...
+
+    def known_scene(self) -> Scene:
+        """The scene as the task's world knows it now: a plan is checked in it before anything was
+        perceived, and a demonstration is recorded against it tick by tick (the simulator: its truth)."""
+        ...
+
+
+@dataclass
+class SimTaskWorld:
+    """The simulator's knowledge of the task: its kitchen's doors and knobs, its goal, its success check."""
+
+    robot: SimHSR
+    task: str | None
+
+    def facts(self) -> tuple[Predicate, ...]:
+        from llmhrc.robot.sim.tasks import appliance_facts
+
+        return appliance_facts(self.robot.world)
+
+    def open_doors(self) -> tuple[str, ...]:
+        from llmhrc.robot.sim.tasks import TASKS
+
+        task = TASKS.get(self.task or "")
+        return task.open_doors() if task else ()
+
+    def task_goal(self, command: str, scene: Scene) -> Goal:
+        from llmhrc.robot.sim.tasks import task_of_command
+
+        task = task_of_command(command)
+        return task.goal(scene) if task is not None and task.id == self.task else ()
+
+    def goal_holds(self, goal: Goal) -> tuple[bool, str]:
+        from llmhrc.robot.sim.tasks import goal_holds
+
+        return goal_holds(self.robot.world, goal)
+
+    def known_scene(self) -> Scene:
+        from llmhrc.robot.sim.truth import true_scene
+
+        return true_scene(self.robot.world)
+
+
+def sim_robot(config: SessionConfig) -> SimHSR:
+    """The simulated HSR in the configured task's kitchen (or a generic kitchen of the seed)."""
+    from llmhrc.robot.sim import kitchen
+    from llmhrc.robot.sim.robot import SimConfig, SimHSR
+    from llmhrc.robot.sim.tasks import TASKS
+
+    if config.task is not None and config.task not in TASKS:
+        raise SessionError(f"unknown task {config.task!r}; tasks: {', '.join(TASKS)}")
+    spec = TASKS[config.task].scene_spec(config.seed) if config.task else kitchen.generate(config.seed)
+    return SimHSR(spec, SimConfig(render_hz=config.render_hz))
