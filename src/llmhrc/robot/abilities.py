@@ -65,6 +65,12 @@ class HoldsStill(Protocol):
     def hold(self) -> None: ...
 
 
+def hold_still(robot: object) -> None:
+    """Hold ``robot`` where it is, where it can (``HoldsStill``); a robot that cannot is left as it is."""
+    if isinstance(robot, HoldsStill):
+        robot.hold()
+
+
 @runtime_checkable
 class KnowsGrasp(Protocol):
     """Knows what its gripper holds (None: nothing), so that the held object is never an obstacle."""

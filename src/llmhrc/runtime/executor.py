@@ -21,7 +21,7 @@ from llmhrc.core.catalog import CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
 from llmhrc.core.scene import PLACES, TargetName
 from llmhrc.perception.obstacles import free_place, obstacles_between
-from llmhrc.robot.abilities import HandsOver, HoldsStill, KnowsGrasp, PlansReach, SetsDown, Stoppable
+from llmhrc.robot.abilities import HandsOver, KnowsGrasp, PlansReach, SetsDown, Stoppable, hold_still
 from llmhrc.robot.base import Robot
 from llmhrc.robot.targets import Held, in_container, local_xy
 from llmhrc.runtime.control import RunControl, StoppedError
@@ -168,7 +168,7 @@ class Executor:
                 first = start[1] if i == start[0] else 0
                 why = before(i) if before is not None and first == 0 else None
                 if why:
-                    self._hold()
+                    hold_still(self.robot)
                     out.status, out.detail, out.failed_at = "held", why, (i, None)
                     return out
                 self.bus.emit(EventKind.SUBTASK_STARTED, subtask=i, description=st.description)
@@ -213,7 +213,7 @@ class Executor:
                     )
                     self._note_carry(call, target, scene)
         except StoppedError as s:
-            self._hold()
+            hold_still(self.robot)
             latency = self.control.stop_latency_ms()
             kind = EventKind.ESTOPPED if s.emergency else EventKind.STOPPED
             self.bus.emit(kind, latency_ms=None if latency is None else round(latency, 2))
@@ -283,14 +283,10 @@ class Executor:
                 bottom = resting_bottom(scene, label, hand[:2], float(hand[2]) - lift)
                 self.perceiver.placed(label, (float(hand[0]), float(hand[1]), bottom + scene.get(label).size[2] / 2))
 
-    def _hold(self) -> None:
-        if isinstance(self.robot, HoldsStill):
-            self.robot.hold()
-
     def _needs_help(
         self, out: RunOutcome, at: tuple[int, int | None], failure: Failure | None, detail: str
     ) -> RunOutcome:
-        self._hold()
+        hold_still(self.robot)
         out.status, out.failure, out.detail, out.failed_at = "needs_help", failure, detail, at
         self.bus.emit(
             EventKind.HELP_NEEDED,

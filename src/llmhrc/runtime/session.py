@@ -34,7 +34,7 @@ from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.planner import Planner
 from llmhrc.planner.understanding import Refusal, Understood
 from llmhrc.planner.validate import validate
-from llmhrc.robot.abilities import HoldsStill, Servoing, Settles, Snapshots, Stoppable, StreamsFrames
+from llmhrc.robot.abilities import Servoing, Settles, Snapshots, Stoppable, StreamsFrames, hold_still
 from llmhrc.robot.base import Robot
 from llmhrc.runtime.control import RunControl
 from llmhrc.runtime.events import EventBus, EventKind, RunLog, new_run_id
@@ -532,10 +532,6 @@ class Session:
 
     # ------------------------------------------------------------------ the worker
 
-    def _hold(self) -> None:
-        if isinstance(self.robot, HoldsStill):
-            self.robot.hold()
-
     def _require_idle(self, what: str) -> None:
         if self._worker.busy:
             raise SessionError(f"the session is {self.state}: stop it (or wait) before {what}")
@@ -547,7 +543,7 @@ class Session:
 
     def _on_crash(self, e: Exception) -> None:
         """A job raised what nothing foresaw: the run ends, the robot held."""
-        self._hold()
+        hold_still(self.robot)
         self._finish_failed(f"{type(e).__name__}: {e}")
 
     def _new_run(self, command: str) -> None:
@@ -707,7 +703,7 @@ class Session:
     def _ask_help(self, k: int, call: int | None, why: str) -> None:
         """Hold before sub-task ``k``, which the feasibility check says cannot work (``why``): teach it, or run it."""
         assert self.plan is not None
-        self._hold()
+        hold_still(self.robot)
         self._resume_at = (k, 0)
         if teach_task_for(self.plan.subtasks[k].description) is not None:
             reason, options = f"the basic library cannot do this: {why}", ["teach", "run anyway", "abort"]
@@ -762,7 +758,7 @@ class Session:
             )
             self.proposal = fit_demonstration(task, demo, scenes, [s.name for s in self._learned()])
         except DemonstrationError as e:
-            self._hold()
+            hold_still(self.robot)
             why = f"{self._lost}: {e}" if self._lost else str(e)
             self._teleop, self._teaching, self._lost = None, None, ""
             self.reason = why
@@ -770,7 +766,7 @@ class Session:
             self.state = State.NEEDS_HELP
             self.bus.emit(EventKind.TEACH_DISCARDED, reason=f"{why}; the library is unchanged")
             return
-        self._hold()
+        hold_still(self.robot)
         self.state = State.TEACH_REVIEW
         self.bus.emit(EventKind.MESSAGE, text=f"demonstration fitted: save as {', '.join(self.proposal.names)}?")
 
