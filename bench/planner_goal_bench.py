@@ -25,12 +25,13 @@ import statistics
 import time
 from pathlib import Path
 
-from llmhrc.core.goals import parse_stages, stages_words
+from llmhrc.core.goals import parse_stages
 from llmhrc.evaluation.planning import evaluate_case, load_commands, summarise
 from llmhrc.planner.backends import EmbeddedBackend, EmbeddedConfig
-from llmhrc.planner.confirm import SIMILARITY_MIN, similarity
+from llmhrc.planner.confirm import SIMILARITY_MIN, gist, similarity
 from llmhrc.planner.defaults import make_planner
 from llmhrc.planner.search import search
+from llmhrc.planner.understanding import Understood
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills.paper import paper_skills
 
@@ -115,7 +116,9 @@ def main() -> None:
     out["wall_s"] = round(time.perf_counter() - t0, 1)
     out["search"] = _search_times(sets["heldout"])
     sims = [
-        similarity(c.command, stages_words(c.stages or (c.goal,))) for c in sets["heldout"] if not c.refuse and c.goal
+        similarity(c.command, gist(Understood(c.stages or (c.goal,)), instance(c.task, c.seed).scene))
+        for c in sets["heldout"]
+        if not c.refuse and c.goal
     ]
     out["confirm_similarity"] = {
         "threshold": SIMILARITY_MIN,

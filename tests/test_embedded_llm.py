@@ -45,3 +45,17 @@ def test_the_adapter_setting_is_a_file_none_or_the_shipped_one_for_the_packaged_
     monkeypatch.delenv(ENV_LORA)
     default = EmbeddedConfig().lora_path()
     assert default == (shipped_adapter() if shipped_adapter().is_file() else None)
+
+
+def test_any_adapter_gets_the_zero_shot_prompts_it_was_trained_on_and_no_adapter_gets_examples(tmp_path, monkeypatch):
+    from llmhrc.planner.backends import EmbeddedBackend
+    from llmhrc.planner.backends.embedded import ENV_LORA
+    from llmhrc.planner.defaults import SHOTS_WITHOUT_ADAPTER, default_shots
+
+    monkeypatch.delenv(ENV_LORA, raising=False)
+    monkeypatch.setenv("LLMHRC_CONFIG", str(tmp_path / "absent.toml"))
+    retrained = tmp_path / "retrained.gguf"  # `llmhrc planner train --gguf-out` writes one like it
+    retrained.write_bytes(b"GGUF")
+    assert default_shots(EmbeddedBackend(EmbeddedConfig(lora=retrained))) == 0  # nothing started
+    assert default_shots(EmbeddedBackend(EmbeddedConfig(lora=retrained)), mode="skills") == SHOTS_WITHOUT_ADAPTER
+    assert default_shots(EmbeddedBackend(EmbeddedConfig(lora="none"))) == SHOTS_WITHOUT_ADAPTER

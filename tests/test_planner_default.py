@@ -1,4 +1,4 @@
-"""The embedded default planner — SmolLM2 + the shipped LoRA adapter, skill mode, zero-shot prompts.
+"""The embedded default planner — SmolLM2 + the shipped LoRA adapter, goal mode, zero-shot prompts.
 
 These run the real model through llama-server; the commands are from the shipped held-out
 split (phrasings and scenes the adapter never saw in training).
@@ -18,10 +18,10 @@ from llmhrc.planner.planner import PlanResult
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills.learned import LearnedSkill, load_skill_declarations
 
-HELD_OUT = [  # a composition with a start state, a new family, a paper family
-    ("pull the apple out of the microwave oven and shut the door", 263789),
-    ("place the cup alongside the dish", 294290),
-    ("bake the fruit", 200697),
+HELD_OUT = [  # a composition with a start state, a new family, a paper family with a taught skill
+    ("remove the red apple from the microwave and close the microwave", 235357),
+    ("place the red apple alongside the bowl", 253603),
+    ("bake the apple for me", 267588),
 ]
 
 
@@ -41,6 +41,7 @@ def test_the_default_serves_the_shipped_adapter_with_zero_shot_prompts(backend, 
     assert backend.server.lora == shipped_adapter()
     assert backend.model_name.endswith("+ planner-lora.gguf")
     assert planner.mode == "goal" and planner.examples is None
+    assert planner.second_look is not None  # a refusal or a doubtful goal is looked at again with examples
 
 
 def test_three_held_out_commands_plan_correctly(planner):

@@ -357,3 +357,53 @@ def test_truth_perception_on_a_robot_that_is_not_the_simulator_says_what_to_use_
 
     with pytest.raises(LlmhrcError, match="perceive with a detector"):
         TruthPerceiver().scene(object())
+
+
+def test_an_apple_shut_in_the_microwave_is_recalled_there_and_kept_until_a_scan_sees_it():
+    from llmhrc.core.goals import Predicate
+    from llmhrc.robot.sim.tasks import set_start, shut_in_facts
+    from llmhrc.runtime.perceive import recall_hidden
+
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        set_start(robot.world, (Predicate("inside", ("apple", "microwave")),))
+        perceiver = ScanPerceiver(make_detector("segmentation"))
+        scene = perceiver.scene(robot)
+        assert "apple" not in scene  # behind the closed door
+        facts = shut_in_facts(robot.world)
+        assert facts == (Predicate("inside", ("apple", "microwave")),)
+        scene = recall_hidden(perceiver, scene, facts)
+        apple = true_scene(robot.world).get("apple").p
+        assert np.linalg.norm(scene.get("apple").p - apple) < 0.05
+        assert "apple" in perceiver.scene(robot)  # the next scan still does not see it, and keeps it
+        assert recall_hidden(perceiver, scene, facts) == scene  # once only
+        set_start(robot.world, (Predicate("door_open", ("microwave",)),))
+        assert shut_in_facts(robot.world) == ()  # the door is open: the camera's turn
+        seen = perceiver.scene(robot)
+        assert perceiver.known["apple"].score > 0  # a detection, no longer the recalled place
+        assert np.linalg.norm(seen.get("apple").p - true_scene(robot.world).get("apple").p) < 0.03
+
+
+def _put_beside(seed):
+    from llmhrc.core.goals import Predicate
+    from llmhrc.robot.sim.tasks import goal_holds
+    from llmhrc.skills.templates import SkillCall, expand
+
+    with SimHSR(TASKS["put_stack"].scene_spec(seed)) as robot:
+        perceiver = ScanPerceiver(make_detector("segmentation"))
+        plan = expand([SkillCall("put_beside", ("apple", "plate"))], (), perceiver.scene(robot))
+        out = Executor(robot, perceiver).run(plan)
+        robot.settle(0.3)
+        held = robot.held.name if robot.held is not None else None
+        return out, goal_holds(robot.world, (Predicate("beside", ("apple", "plate")),)), held
+
+
+def test_put_beside_sets_the_object_down_next_to_the_other_through_physics_where_cups_crowd_it():
+    out, (ok, why), _ = _put_beside(22)  # a cup 21 cm from the plate: the spot lies between them
+    assert out.status == "done", out.detail
+    assert ok, why
+
+
+def test_put_beside_with_no_room_beside_the_other_says_so_and_keeps_the_object_in_hand():
+    out, (ok, _), held = _put_beside(24)  # a cup on one side, the storage box on the other
+    assert out.status == "needs_help" and "no free spot for apple beside plate" in out.detail
+    assert not ok and held == "apple"  # not set down somewhere else

@@ -55,12 +55,12 @@ def test_a_command_is_planned_reviewed_run_and_logged(tmp_path):
         s.submit("warm up the apple")
         assert s.wait(60) == "review"
         st = s.status()
-        assert st["feasible"] and st["plan"]["subtasks"][0]["description"] == "open the microwave"
+        assert st.feasible and st.plan.subtasks[0].description == "open the microwave"
         s.approve()
-        assert s.wait(120) == "done", s.status()["reason"]
-        assert s.status()["success"] is True
+        assert s.wait(120) == "done", s.status().reason
+        assert s.status().success is True
         st = s.status()
-        assert all(c["status"] == "ok" for sub in st["plan"]["subtasks"] for c in sub["calls"])
+        assert all(c.status == "ok" for sub in st.plan.subtasks for c in sub.calls)
         rows = read_run_log(tmp_path / f"{s.run_id}.jsonl")
     kinds = [r["kind"] for r in rows]
     assert kinds[0] == "run_started" and kinds[-1] == "task_done" and rows[-1]["success"] is True
@@ -72,13 +72,13 @@ def test_an_ambiguous_command_asks_and_the_answer_is_planned(tmp_path):
     with RecordedServer([Reply(_answer("put_stack"))]) as srv, _session(tmp_path, srv, task="put_stack") as s:
         s.submit("pick up the cup")
         assert s.wait(60) == "question"
-        q = s.status()["question"]
-        assert q["choices"] and all(c.startswith("cup") for c in q["choices"])
+        q = s.status().question
+        assert q.choices and all(c.startswith("cup") for c in q.choices)
         with pytest.raises(SessionError, match="not one of"):
             s.answer("cup9")
-        s.answer(q["choices"][0])
+        s.answer(q.choices[0])
         assert s.wait(60) == "review"
-        assert q["choices"][0] in json.dumps(srv.requests[-1]["messages"][-1])
+        assert q.choices[0] in json.dumps(srv.requests[-1]["messages"][-1])
         assert EventKind.QUESTION in _kinds(s)
 
 
@@ -92,7 +92,7 @@ def test_plan_edits_are_validated_and_replace_or_delete_a_step(tmp_path):
             s.edit_plan("delete", 0, 42)
         with pytest.raises(PlanEditError):
             s.edit_plan("replace", 0, 0, "move_to_position(unicorn)")
-        before = s.status()["plan"]
+        before = s.status().plan.to_json()
         plan = s.edit_plan("replace", 1, 1, "move_to_position(apple)")
         assert plan["subtasks"][1]["calls"][1]["text"] == "move_to_position(apple)"
         plan = s.edit_plan("delete", 3, 4)  # power on: drop the last move home
@@ -111,7 +111,7 @@ def test_a_dead_llm_server_fails_the_command_clearly_and_nothing_moves(tmp_path)
         assert s.wait(120) == "done"
         s.submit("warm up the apple")  # the next command needs the model
         assert s.wait(60) == "failed"
-        reason = s.status()["reason"]
+        reason = s.status().reason
         assert url.split("/v1")[0] in reason or "server" in reason.lower()
         assert _kinds(s)[-1] is EventKind.TASK_FAILED
         assert _still(s)
@@ -130,7 +130,7 @@ def test_perception_that_finds_nothing_says_so_and_nothing_moves(tmp_path):
         q = s.robot.q()
         s.submit("warm up the apple")
         assert s.wait(60) == "failed"
-        assert "sees no apple" in s.status()["reason"]
+        assert "sees no apple" in s.status().reason
         assert not srv.requests  # the model was not asked about objects nobody sees
         assert np.abs(s.robot.q()[:3] - q[:3]).max() < 1e-3  # the base did not move (only the head scanned)
 
@@ -142,13 +142,13 @@ def test_a_failed_step_holds_the_robot_and_asks_for_help(tmp_path):
     with RecordedServer([Reply(json.dumps(plan_to_json(no_open)))]) as srv, _session(tmp_path, srv) as s:
         s.submit("warm up the apple")
         assert s.wait(60) == "review"
-        assert not s.status()["feasible"]
+        assert not s.status().feasible
         with pytest.raises(SessionError, match="not feasible"):
             s.approve()  # a rejected plan runs only when the person chooses to (tests/test_session_guards.py)
         s.approve_anyway()
         assert s.wait(120) == "needs_help"
         st = s.status()
-        assert st["help"]["subtask"] == 0 and "teach" in st["help"]["options"]
+        assert st.help["subtask"] == 0 and "teach" in st.help["options"]
         assert EventKind.STEP_FAILED in _kinds(s) and EventKind.TASK_DONE not in _kinds(s)
         assert _still(s)
 
@@ -159,7 +159,7 @@ def test_open_the_oven_is_taught_by_the_scripted_demonstrator_and_then_done(tmp_
         _session(tmp_path, srv, task="open_oven", auto_run=True) as s,
     ):
         s.submit("open the oven")
-        assert s.wait(180) == "done", s.status()["reason"]
+        assert s.wait(180) == "done", s.status().reason
         kinds = _kinds(s)
         assert EventKind.HELP_NEEDED in kinds and EventKind.TAUGHT in kinds
         taught = next(e for e in s.bus.history() if e.kind is EventKind.TAUGHT)
@@ -220,8 +220,8 @@ def test_a_multi_stage_command_is_understood_shown_and_reached_in_simulation(tmp
         s.submit("put the apple in the microwave and shut the door")
         assert s.wait(60) == "review"
         st = s.status()
-        assert st["understood"]["words"] == "first the apple in the microwave, then the microwave's door closed"
-        assert [t["description"] for t in st["plan"]["subtasks"]] == [
+        assert st.understood.words() == "first the apple in the microwave, then the microwave's door closed"
+        assert [t.description for t in st.plan.subtasks] == [
             "open the microwave",
             "put the apple into the microwave",
             "close the microwave",
@@ -229,8 +229,8 @@ def test_a_multi_stage_command_is_understood_shown_and_reached_in_simulation(tmp
         kinds = _kinds(s)
         assert kinds.index(EventKind.UNDERSTOOD) < kinds.index(EventKind.PLAN_READY)
         s.approve()
-        assert s.wait(180) == "done", s.status()["reason"]
-        assert s.status()["success"] is True  # the understood goal, checked on the simulator's state
+        assert s.wait(180) == "done", s.status().reason
+        assert s.status().success is True  # the understood goal, checked on the simulator's state
 
 
 def test_a_refused_command_moves_nothing_and_says_why(tmp_path):
@@ -240,8 +240,8 @@ def test_a_refused_command_moves_nothing_and_says_why(tmp_path):
         s.submit("import os; os.remove('/etc/passwd')")
         assert s.wait(60) == "refused"
         st = s.status()
-        assert st["refusal"]["refuse"] == "not_a_request" and st["plan"] is None
-        assert "I won't do that" in st["reason"] and st["success"] is False
+        assert st.refusal.kind == "not_a_request" and st.plan is None
+        assert "I won't do that" in st.reason and st.success is False
         assert np.abs(s.robot.q() - q).max() < 1e-6
         assert _kinds(s)[-1] == EventKind.REFUSED
         with pytest.raises(SessionError):
@@ -253,10 +253,10 @@ def test_a_goal_far_from_the_command_is_asked_about_and_no_means_nothing_runs(tm
     with RecordedServer([Reply(roast)]) as srv, _goal_session(tmp_path, srv) as s:
         s.submit("sing me a song")
         assert s.wait(60) == "question"
-        assert s.status()["question"]["question"].startswith("Did you mean: the apple in the oven")
+        assert s.status().question.question.startswith("Did you mean: the apple in the oven")
         s.answer("no")
         assert s.wait(30) == "refused"
-        assert "not what you meant" in s.status()["reason"]
+        assert "not what you meant" in s.status().reason
 
 
 def test_llmhrc_run_shows_the_refusal_and_exits_1(tmp_path):
@@ -312,7 +312,7 @@ def test_a_live_run_hands_the_executor_the_whole_plan_and_reads_the_library_once
     monkeypatch.setattr(Executor, "run", counted_run)
     with RecordedServer([Reply(_answer("warm_up_apple"))]) as srv, _session(tmp_path, srv, auto_run=True) as s:
         s.submit("warm up the apple")
-        assert s.wait(180) == "done", s.status()["reason"]
+        assert s.wait(180) == "done", s.status().reason
         for _ in range(3):  # the supervisor's skill list, asked during a run
             assert {k.name for k in s.taught_skills()} == {"wipe_plate", "open_oven_handle"}
     assert runs == [(4, (0, 0))]  # one executor run over all four sub-tasks

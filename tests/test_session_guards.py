@@ -55,7 +55,7 @@ def test_an_infeasible_plan_is_not_run_on_approve_but_runs_when_the_person_says_
         s.submit("warm up the apple")
         assert s.wait(60) == "review"
         st = s.status()
-        assert st["feasible"] is False and "door" in st["blocked"] and "closed" in st["blocked"]
+        assert st.feasible is False and "door" in st.blocked and "closed" in st.blocked
         q0 = s.robot.q()
         with pytest.raises(SessionError, match=r"not feasible: .*door.*Run anyway"):
             s.approve()
@@ -106,18 +106,18 @@ def taught(tmp_path_factory):
         s.approve()
         assert s.wait(120) == "needs_help"
         s.teach_start(None, "scripted")
-        assert s.wait(120) == "teach_review", s.status()["reason"]
+        assert s.wait(120) == "teach_review", s.status().reason
         yield s, tmp / "lib.sqlite"
 
 
 def test_a_bad_name_refuses_the_save_and_keeps_the_demonstration(taught):
     s, library = taught
-    suggested = s.status()["teach"]["skills"]
+    suggested = s.status().teach.names
     assert suggested == ["open_oven_handle", "open_oven_handle_ex"]
     for bad in ("../../etc/passwd", "x" * 300, "Open", "ok\n"):
         with pytest.raises(TeachSaveError, match="skill name"):
             s.teach_save({suggested[0]: bad})
-        assert s.state == "teach_review" and s.status()["teach"]["skills"] == suggested
+        assert s.state == "teach_review" and s.status().teach.names == suggested
     with pytest.raises(TeachSaveError, match="no proposed skill is called 'nope'"):
         s.teach_save({"nope": "fine_name"})
     with pytest.raises(SessionError, match="both be saved as same_name"):
@@ -131,7 +131,7 @@ def test_a_bad_name_refuses_the_save_and_keeps_the_demonstration(taught):
         assert lib.load("pull_oven_handle").created == lib_skill.created  # untouched
     assert s.state == "teach_review" and s.proposal is not None
     s.teach_save({suggested[0]: "grab_oven_handle"})
-    assert s.wait(120) == "done", s.status()["reason"]
+    assert s.wait(120) == "done", s.status().reason
     with DMPLibrary.open(library, readonly=True) as lib:
         assert set(lib.names()) == {"pull_oven_handle", "grab_oven_handle", "open_oven_handle_ex"}
         assert lib.load("grab_oven_handle").sequence[0] == "dmp_publish(grab_oven_handle)"
@@ -156,7 +156,7 @@ def test_discarding_with_nothing_to_discard_answers_at_once_and_changes_nothing(
         with pytest.raises(SessionError, match="nothing to discard"):
             s.teach_discard()  # during planning: once blocked 30 s and left needs_help with no plan
         assert time.monotonic() - t0 < 1.0
-        assert s.wait(60) == "review" and s.status()["plan"] is not None
+        assert s.wait(60) == "review" and s.status().plan is not None
         with pytest.raises(SessionError, match="nothing to discard"):
             s.teach_discard()
         with pytest.raises(SessionError, match="no demonstration"):

@@ -45,6 +45,13 @@ PLAN = {
 }
 
 
+class _Status(dict):
+    """The fake's status: its JSON as the app serves it (``Session.status().to_json()``)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return dict(self)
+
+
 class FakeSession:
     """Records every call; behaves like ``llmhrc.runtime.session.Session`` as far as the HTTP layer can tell."""
 
@@ -119,8 +126,10 @@ class FakeSession:
     def teach_discard(self) -> None:
         self._record("teach_discard")
 
-    def status(self) -> dict[str, Any]:
-        return {"state": self.state, "command": None, "plan": PLAN, "question": None, "help": None, "teach": None}
+    def status(self) -> _Status:
+        return _Status(
+            {"state": self.state, "command": None, "plan": PLAN, "question": None, "help": None, "teach": None}
+        )
 
     def camera_jpeg(self) -> bytes | None:
         self._record("camera_jpeg")

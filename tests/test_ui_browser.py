@@ -110,7 +110,7 @@ def _wait_until(page: Any, expression: str, timeout_s: float = 30.0) -> None:
 
 
 def _sim_time(session: Session) -> float:
-    return float(session.status()["sim_time"])
+    return float(session.status().sim_time)
 
 
 def test_a_person_commands_reviews_pauses_and_sees_the_task_succeed(served, tab, tmp_path):
@@ -189,7 +189,7 @@ def test_the_page_without_the_token_asks_for_it_and_nothing_moves(served, tab):
     page.click("#btn-estop", force=True)  # behind the dialog: a click that gets through must still do nothing
     time.sleep(0.5)
     after = session.status()
-    assert (after["state"], after["run"], after["sim_time"]) == (before["state"], before["run"], before["sim_time"])
+    assert (after.state, after.run, after.sim_time) == (before.state, before.run, before.sim_time)
     assert all("401" in e or "Unauthorized" in e for e in tab.errors), tab.errors
 
 
@@ -298,7 +298,7 @@ def test_a_plan_the_feasibility_check_rejects_shows_why_and_runs_only_on_run_any
             expect(page.locator("#btn-approve")).to_be_disabled()
             expect(page.locator("#btn-run-anyway")).to_be_visible()
             time.sleep(0.5)
-            assert session.status()["state"] == "review" and not any(
+            assert session.status().state == "review" and not any(
                 e.kind.value == "step_started" for e in session.bus.history()
             )
             page.click("#btn-run-anyway")

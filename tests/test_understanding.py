@@ -12,10 +12,10 @@ from llmhrc.core.goals import final_goal, goal_words, parse_goal, parse_stages, 
 from llmhrc.planner.ambiguity import Clarification
 from llmhrc.planner.backends import RecordedServer, Reply
 from llmhrc.planner.code import PlanParseError
-from llmhrc.planner.confirm import CONFIRM, YES, unknown_actions, unknown_nouns
+from llmhrc.planner.confirm import CONFIRM, SIMILARITY_MIN, YES, gist, similarity, unknown_actions, unknown_nouns
 from llmhrc.planner.defaults import make_planner
 from llmhrc.planner.planner import PlanResult
-from llmhrc.planner.understanding import Refusal, facts, read_understanding, understanding_schema
+from llmhrc.planner.understanding import Refusal, Understood, facts, read_understanding, understanding_schema
 from llmhrc.robot.sim.tasks import instance
 
 
@@ -88,6 +88,11 @@ def test_a_verb_no_skill_does_is_asked_about_even_when_the_model_plans_it(kitche
     assert unknown_actions("I want the apple on the plate", scene) == []
     assert unknown_actions("wipe the plate", scene) == ["wipe"]
     assert unknown_actions("wipe the plate", scene, taught=["wipe"]) == []
+    # a clause of politeness names no action; plural nouns and counts name what is there
+    assert unknown_actions("I'd like the apple, please", scene) == []
+    assert unknown_actions("stand the apple next to the cup, then run the microwave for me", scene) == []
+    assert unknown_nouns("stack up the glasses", scene) == [] and unknown_nouns("stack the two cups", scene) == []
+    assert unknown_nouns("put the apple in the dishwashers", scene) == ["dishwashers"]
 
 
 def test_after_that_is_a_clause_not_a_thing_to_ask_about(kitchen):
@@ -172,3 +177,46 @@ def test_a_remote_models_own_plan_is_checked_against_the_goal_it_states(kitchen)
         planner = make_planner(srv.backend(), mode="motions", shots=0)
         with pytest.raises(PlanRejectedError, match="does not reach the goal it states"):
             planner.plan("put the apple in the microwave", kitchen.scene, (), kitchen.open_doors)
+
+
+def test_clearing_the_table_reads_as_the_command_and_is_planned_without_asking():
+    table = instance("clean_table", 0)
+    targets = ["bottle1", "bottle2", "cup"]
+    assert sorted(o.name for o in table.scene.objects if o.cls in ("cup", "bottle")) == targets
+    stage = [f"inside({o}, storage_box)" for o in targets]
+    understood = Understood(parse_stages([stage]))
+    # the objects alone read far from "clean the table"; said as the table cleared, they do not
+    assert similarity("clean the table", understood.words()) < SIMILARITY_MIN
+    assert similarity("clean the table", gist(understood, table.scene)) >= SIMILARITY_MIN
+    assert gist(Understood(parse_stages([stage[:2]])), table.scene) == stages_words(parse_stages([stage[:2]]))
+    with RecordedServer([Reply(_goal(stage))]) as srv:
+        planner = make_planner(srv.backend(), mode="goal", shots=0)
+        out = planner.plan("clean the table", table.scene, (), table.open_doors)
+    assert isinstance(out, PlanResult) and len(out.plan.subtasks) == 3
+
+
+def test_a_refusal_gets_a_second_look_with_solved_examples_and_a_plan_needs_none(kitchen):
+    from llmhrc.planner.planner import Planner
+
+    shown = [("put the fruit on the dish", _goal(["on(apple, plate)"]))]
+    refusal = json.dumps({"refuse": "no_object", "about": "fruit"})
+    with RecordedServer([Reply(refusal), Reply(_goal(["on(apple, plate)"]))]) as srv:
+        planner = Planner(srv.backend(), mode="goal", second_look=lambda command: shown)
+        out = planner.plan("move the apple onto the plate", kitchen.scene, (), kitchen.open_doors)
+        assert isinstance(out, PlanResult) and out.understood.predicates() == "on(apple, plate)"
+        assert len(srv.requests) == 2
+        first, second = (r["messages"] for r in srv.requests)
+        assert len(first) == 2 and [m["content"] for m in second[1:3]] == list(shown[0])  # the example turns
+    with RecordedServer([Reply(_goal(["on(apple, plate)"]))]) as srv:
+        planner = Planner(srv.backend(), mode="goal", second_look=lambda command: shown)
+        assert isinstance(planner.plan("put the apple on the plate", kitchen.scene, ()), PlanResult)
+        assert len(srv.requests) == 1  # a plausible plan is not asked again
+    with RecordedServer([Reply(json.dumps({"refuse": "not_a_request", "about": ""}))]) as srv:
+        planner = Planner(srv.backend(), mode="goal", second_look=lambda command: shown)
+        out = planner.plan("tell me a joke", kitchen.scene, ())
+        assert isinstance(out, Refusal) and out.kind == "not_a_request" and len(srv.requests) == 2
+    clash = _goal(["inside(apple, microwave)", "holding(apple)"])  # invalid, and again after the repair
+    with RecordedServer([Reply(json.dumps({"refuse": "no_skill", "about": "slice"})), Reply(clash)]) as srv:
+        planner = Planner(srv.backend(), mode="goal", second_look=lambda command: shown)
+        out = planner.plan("slice the apple in half", kitchen.scene, ())
+        assert isinstance(out, Refusal) and out.about == "slice" and len(srv.requests) == 3  # the first stands

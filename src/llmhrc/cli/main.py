@@ -126,11 +126,11 @@ def demo(
                     st = session.status()
                     video = media.save_video(out / f"{task}.mp4", session.frames)
                 wall = time.perf_counter() - t0
-                verdict = "[green]success[/]" if state == "done" else f"[red]{state}[/]: {st['reason']}"
-                console.print(f"{verdict} in {st['sim_time']:.0f} s simulated, {wall:.0f} s wall")
-                console.print(f"video: {video}\nrun log: {st['log']}", highlight=False)
-                summary.append({"command": command, "state": state, "reason": st["reason"], "wall_s": round(wall, 1),
-                                "sim_s": st["sim_time"], "video": str(video), "log": st["log"]})  # fmt: skip
+                verdict = "[green]success[/]" if state == "done" else f"[red]{state}[/]: {st.reason}"
+                console.print(f"{verdict} in {st.sim_time:.0f} s simulated, {wall:.0f} s wall")
+                console.print(f"video: {video}\nrun log: {st.log}", highlight=False)
+                summary.append({"command": command, "state": state, "reason": st.reason, "wall_s": round(wall, 1),
+                                "sim_s": st.sim_time, "video": str(video), "log": st.log})  # fmt: skip
     except LlmhrcError as e:
         console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None

@@ -305,11 +305,11 @@ def shipped_ood() -> Path:
 @planner_app.command("corpus")
 def planner_corpus(
     out: Annotated[Path | None, typer.Option(help="folder for train.jsonl, heldout.jsonl and ood.jsonl")] = None,
-    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="in-domain training examples")] = 1500,
+    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="in-domain training examples")] = 2500,
     heldout: Annotated[
         int, typer.Option(min=1, max=COUNT_MAX, help="held-out examples (other phrasings, other scenes)")
     ] = 200,
-    refusals: Annotated[int, typer.Option(min=0, max=COUNT_MAX, help="commands to refuse, in training")] = 500,
+    refusals: Annotated[int, typer.Option(min=0, max=COUNT_MAX, help="commands to refuse, in training")] = 600,
     ood: Annotated[
         int, typer.Option(min=0, max=COUNT_MAX, help="held-out commands to refuse (other phrasings and fillers)")
     ] = 200,

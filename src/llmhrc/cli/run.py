@@ -66,13 +66,13 @@ def print_event(ev: Event) -> None:
 
 def print_plan(session: Session) -> None:
     st = session.status()
-    plan = st["plan"]
+    assert st.plan is not None
     t = Table("#", "sub-task", "motion calls", title=escape(f"plan for {session.command!r}"))
-    for i, sub in enumerate(plan["subtasks"]):
-        mark = " [yellow](cannot: teach it)[/]" if sub["infeasible"] else ""
-        t.add_row(str(i), escape(sub["description"]) + mark, escape("\n".join(c["text"] for c in sub["calls"])))
+    for i, sub in enumerate(st.plan.subtasks):
+        mark = " [yellow](cannot: teach it)[/]" if sub.infeasible else ""
+        t.add_row(str(i), escape(sub.description) + mark, escape("\n".join(c.text for c in sub.calls)))
     console.print(t)
-    verdict = "[green]feasible[/]" if st["feasible"] else f"[yellow]not feasible[/]: {escape(st['reason'])}"
+    verdict = "[green]feasible[/]" if st.feasible else f"[yellow]not feasible[/]: {escape(st.reason)}"
     console.print(f"feasibility: {verdict}", highlight=False)
 
 
@@ -102,19 +102,20 @@ def drive_session(
             state = session.wait(30.0)
         st = session.status()
         if state == "question":
-            q = st["question"]
+            q = st.question
+            assert q is not None
             choice = answer
             if choice is None:
                 if not sys.stdin.isatty():
-                    console.print(escape(f"? {q['question']} — give --answer one of {', '.join(q['choices'])}"))
+                    console.print(escape(f"? {q.question} — give --answer one of {', '.join(q.choices)}"))
                     return "question"
-                choice = Prompt.ask(escape(q["question"]), choices=q["choices"], console=console)
+                choice = Prompt.ask(escape(q.question), choices=list(q.choices), console=console)
             answer = None
             session.answer(choice)
             continue
         if state == "review":
             print_plan(session)
-            blocked = st.get("blocked")
+            blocked = st.blocked
             if blocked:
                 if not run_infeasible:
                     if yes or not sys.stdin.isatty():
@@ -138,8 +139,8 @@ def drive_session(
             session.approve()
             continue
         if state == "needs_help":
-            help_ = st["help"] or {}
-            console.print(f"[yellow]help needed[/]: {escape(help_.get('reason', st['reason']))}", highlight=False)
+            help_ = st.help or {}
+            console.print(f"[yellow]help needed[/]: {escape(help_.get('reason', st.reason))}", highlight=False)
             options = [o for o in help_.get("options", []) if o != "run anyway"] or ["abort"]
             choice = "teach" if yes and "teach" in options else None
             if choice is None:
@@ -151,11 +152,9 @@ def drive_session(
                     session.teach_start(None, demonstrator)
                     state = session.wait()
                     if state == "teach_review":
-                        p = session.status()["teach"]
-                        if (
-                            yes
-                            or Prompt.ask(f"save as {', '.join(p['skills'])}?", choices=["y", "n"], default="y") == "y"
-                        ):
+                        p = session.status().teach
+                        assert p is not None
+                        if yes or Prompt.ask(f"save as {', '.join(p.names)}?", choices=["y", "n"], default="y") == "y":
                             session.teach_save()
                         else:
                             session.teach_discard()
@@ -256,8 +255,8 @@ def run(
     except (LlmhrcError, ValueError) as e:
         console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None
-    console.print(f"run log: {st['log']}", highlight=False)
+    console.print(f"run log: {st.log}", highlight=False)
     if as_json:
-        sys.stdout.write(json.dumps({**st, "final": state}) + "\n")
+        sys.stdout.write(json.dumps({**st.to_json(), "final": state}) + "\n")
     if state != "done":
         raise typer.Exit(1)

@@ -148,6 +148,7 @@ DOOR_CLOSED = 0.06  # ~3.4 degrees
 KNOB_LIMIT = 1.9
 
 TABLE_HEIGHT = 0.72
+BESIDE_MAX = 0.25  # metres between the centres of two objects side by side (``beside``)
 CLEAN_CLASSES = ("cup", "bottle")  # what "clean the table" puts into the storage box
 
 # how people name each class (the first is the catalog's own word); one table for the

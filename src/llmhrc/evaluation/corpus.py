@@ -37,88 +37,135 @@ PHRASES: dict[str, tuple[str, ...]] = {
         "put the {o} on the {d}", "place the {o} onto the {d}", "move the {o} to the {d}",
         "set the {o} down on the {d}", "pick up the {o} and put it on the {d}", "can you put the {o} on the {d}",
         "take the {o} and place it on the {d}", "I want the {o} on the {d}",
+        "put the {o} onto the {d}", "transfer the {o} to the {d}", "place the {o} on top of the {d}",
+        "lay the {o} on the {d}", "get the {o} onto the {d}", "carry the {o} over to the {d}",
     ),
     "put_in": (
         "put the {o} in the {d}", "place the {o} into the {d}", "drop the {o} into the {d}",
         "put the {o} away in the {d}", "store the {o} in the {d}", "move the {o} into the {d}",
         "pick up the {o} and put it in the {d}", "please put the {o} inside the {d}",
+        "stash the {o} in the {d}", "load the {o} into the {d}", "place the {o} in the {d}",
+        "drop the {o} in the {d}", "put the {o} into the {d}", "stick the {o} inside the {d}",
     ),
     "stack": (
         "stack {o} on {d}", "put {o} on top of {d}", "place {o} on {d}", "stack {o} onto {d}",
         "set {o} on top of {d}", "pile {o} on {d}",
+        "put {o} onto {d}", "stack {o} on top of {d}", "rest {o} on {d}",
     ),
     "open": (
         "open the {a}", "open the {a} door", "please open the {a}", "pull the {a} door open",
         "can you open the {a}", "open up the {a}", "get the {a} open",
+        "open the {a} for me", "swing the {a} door open", "open the door of the {a}", "pull open the {a}",
+        "get the {a} door open", "open the {a} please",
     ),
     "close": (
         "close the {a}", "shut the {a}", "close the {a} door", "please shut the {a} door", "push the {a} door closed",
         "can you close the {a}",
+        "close the {a} for me", "close up the {a}", "close the door of the {a}", "push the {a} shut",
+        "get the {a} closed", "shut the {a} please",
     ),
     "power_on": (
         "power on the {a}", "turn on the {a}", "switch on the {a}", "start the {a}", "turn the {a} on",
         "switch the {a} on",
+        "start up the {a}", "power up the {a}", "run the {a}", "turn the {a} knob on", "get the {a} running",
+        "switch on the {a} for me",
     ),
     "warm_up": (
         "warm up the {o}", "heat the {o}", "heat the {o} in the microwave", "warm the {o} using the microwave",
         "microwave the {o}", "make the {o} warm",
+        "reheat the {o}", "warm the {o} up", "heat up the {o}", "warm up the {o} in the microwave",
+        "make the {o} hot", "heat the {o} up in the microwave",
     ),
     "roast": (
         "roast the {o}", "roast the {o} in the oven", "bake the {o}", "bake the {o} in the oven",
         "cook the {o} in the oven",
+        "cook the {o}", "roast the {o} for me", "put the {o} in the oven and roast it", "bake the {o} for me",
+        "cook the {o} in the oven for me", "roast the {o} using the oven",
     ),
     "clean": (
         "clean the table", "clear the table", "tidy up the table", "put everything on the table into the {d}",
         "clean up the table", "put all the cups and bottles in the {d}",
+        "clean off the table", "clear off the table", "clear everything off the table into the {d}",
+        "put everything from the table into the {d}", "empty the table into the {d}", "clear the table for me",
     ),
     "pick": (
         "pick up the {o}", "grab the {o} and hold it", "lift the {o} up", "hold the {o}", "pick the {o} up",
         "take the {o} in your hand", "lift up the {o} and keep holding it", "grab the {o}", "hold on to the {o}",
+        "take hold of the {o}", "grasp the {o}", "pick the {o} up and hold it", "get the {o} in your hand",
+        "hold the {o} in your hand", "grab hold of the {o}",
     ),
     "hand_over": (
         "hand me the {o}", "give me the {o}", "pass me the {o}", "bring me the {o}", "hand the {o} to me",
         "can you give me the {o}", "I need the {o}, hand it over", "pass the {o} over to me", "give the {o} to me",
+        "hand over the {o}", "bring the {o} to me", "I'd like the {o}, please", "could you pass me the {o}",
+        "give me the {o}, please", "bring the {o} over to me",
     ),
     "take_out": (
         "take the {o} out of the {s}", "remove the {o} from the {s}", "get the {o} out of the {s}",
         "take the {o} out", "pull the {o} out of the {s}", "fetch the {o} from the {s}",
         "take the {o} out of the {s} and put it on the table", "get the {o} back out of the {s}",
         "empty the {o} out of the {s}",
+        "take out the {o} from the {s}", "lift the {o} out of the {s}", "remove the {o} from inside the {s}",
+        "pull out the {o} from the {s}", "bring the {o} out of the {s}", "get the {o} out from the {s}",
     ),
     "switch_off": (
         "switch off the {a}", "turn off the {a}", "turn the {a} off", "power off the {a}", "shut off the {a}",
         "stop the {a}", "switch the {a} off", "power down the {a}", "turn the {a} knob off",
+        "turn off the {a} for me", "shut down the {a}", "switch off the {a} please", "turn the {a} off now",
+        "power the {a} off", "stop the {a} running",
     ),
     "put_down": (
         "put the {o} down on the table", "set the {o} on the table", "place the {o} on the table",
         "put the {o} back on the table", "leave the {o} on the table", "move the {o} onto the table",
         "put the {o} down", "set the {o} down on the table", "return the {o} to the table",
+        "put down the {o}", "place the {o} back on the table", "set down the {o}", "lower the {o} onto the table",
+        "put the {o} down on the table again", "place the {o} down",
     ),
     "put_beside": (
         "put the {o} next to the {d}", "place the {o} beside the {d}", "set the {o} down next to the {d}",
         "move the {o} beside the {d}", "put the {o} by the {d}", "place the {o} alongside the {d}",
         "put the {o} on the table next to the {d}", "set the {o} beside the {d}", "move the {o} next to the {d}",
+        "put the {o} near the {d}", "place the {o} next to the {d}", "set the {o} by the {d}",
+        "move the {o} over next to the {d}", "put the {o} down beside the {d}", "stand the {o} next to the {d}",
     ),
     "put_many": (
         "put the {o} and the {o2} in the {d}", "place the {o} and the {o2} into the {d}",
         "put both the {o} and the {o2} in the {d}", "store the {o} and the {o2} in the {d}",
         "move the {o} and the {o2} into the {d}", "drop the {o} and the {o2} into the {d}",
+        "put both the {o} and the {o2} into the {d}", "place the {o} and also the {o2} in the {d}",
+        "put the {o} in the {d} and the {o2} too", "load the {o} and the {o2} into the {d}",
+        "stash the {o} and the {o2} in the {d}", "move both the {o} and the {o2} into the {d}",
+    ),
+    # the scene's two cups, one on the other (the paper's Put&Stack); {n} a plural noun for cups
+    "stack_all": (
+        "stack the {n}", "stack the two {n}", "put one cup on top of the other", "stack both {n}",
+        "pile up the {n}", "put the {n} on top of each other", "stack the {n} on each other",
+        "make a stack of the two {n}", "stack up the {n}",
     ),
     # one command, several stages in a fixed order: {o} object, {a} appliance
     "in_and_close": (
         "put the {o} in the {a} and close the door", "put the {o} into the {a} and shut it",
         "put the {o} in the {a} and shut the door", "place the {o} inside the {a} and close it",
         "put the {o} in the {a}, then close the door", "put the {o} in the {a} and close the {a}",
+        "put the {o} into the {a} and close the door", "place the {o} in the {a}, then shut it",
+        "put the {o} in the {a} and then close it", "load the {o} into the {a} and shut the door",
+        "put the {o} inside the {a} and shut it", "place the {o} into the {a} and close the {a} door",
     ),
     "open_and_put": (
         "open the {a} and put the {o} inside", "open the {a} door and put the {o} in",
         "open the {a}, then put the {o} in it", "open up the {a} and place the {o} inside",
         "first open the {a}, then put the {o} into it", "open the {a} and put the {o} in there",
+        "open the {a}, then place the {o} inside", "open the {a} and then put the {o} in it",
+        "open the {a} door, then put the {o} inside", "first open the {a} and then put the {o} in",
+        "open the {a} and load the {o} into it", "open up the {a}, then put the {o} inside it",
     ),
     "out_and_close": (
         "take the {o} out of the {a} and close the door", "get the {o} out of the {a} and shut it",
         "remove the {o} from the {a} and close the {a}", "take the {o} out of the {a}, then shut the door",
         "take out the {o} from the {a} and close it", "pull the {o} out of the {a} and shut the door",
+        "remove the {o} from the {a} and shut the door", "take the {o} out of the {a} and close it",
+        "get the {o} out of the {a}, then close the door", "lift the {o} out of the {a} and shut it",
+        "take out the {o} from the {a}, then close the {a}", "pull the {o} out of the {a} and close the door",
     ),
 }  # fmt: skip
 JOINERS = (
@@ -134,6 +181,12 @@ STAGED = {
         lambda o, a: [P("inside", (o, a))],
     ),
 }
+# a whole command said politely or with a filler; {c} the command
+WRAPS = (
+    "please {c}", "{c}, please", "{c} for me", "could you {c}", "can you {c} for me", "would you {c}",
+    "I'd like you to {c}", "now {c}", "please {c} for me", "{c} now", "will you {c}", "I need you to {c}",
+)  # fmt: skip
+WRAP_P = 0.25
 POSITIONS = {1: ("left", "leftmost", "first"), 2: ("second",), -1: ("right", "rightmost", "last")}
 HELDOUT_EVERY = 3  # every third phrasing template of a family (and joiner) is held out
 TRAIN_SEEDS = range(1000, 100_000)
@@ -267,6 +320,14 @@ def _one(family: str, scene: Scene, rng: random.Random, heldout: bool, learned: 
         tid, text = _phrase(family, rng, heldout)
         stage = [P("inside", (n, "storage_box")) for n in targets]
         return _Part(tid, text.format(d=_say("storage_box", scene, rng)), [SkillCall("clean_table")], [stage])
+    if family == "stack_all":
+        cups = sorted(n for n in names if cls[n] == "cup")
+        if len(cups) != 2:
+            return None
+        tid, text = _phrase(family, rng, heldout)
+        plural = rng.choice(("cups", "mugs", "glasses"))
+        stage = [P("stacked", (cups[0], cups[1]))]
+        return _Part(tid, text.format(n=plural), [SkillCall("put", (cups[0], cups[1]))], [stage])
     unique = [n for n in graspables if len(scene.of_class(cls[n])) == 1 or rng.random() < 0.5]
     if not unique:
         return None
@@ -327,16 +388,17 @@ SCENES_FOR = {
     "put_down": ("put_stack", "warm_up_apple", "clean_table"),
     "put_beside": ("put_stack", "warm_up_apple", "clean_table"),
     "put_many": ("clean_table", "put_stack"),
+    "stack_all": ("put_stack",),
     "in_and_close": ("warm_up_apple", "put_stack"),
     "open_and_put": ("warm_up_apple", "put_stack"),
     "out_and_close": ("warm_up_apple", "put_stack"),
 }
-COMPOSABLE = ("put", "put_in", "stack", "open", "power_on", "pick", "hand_over", "put_down", "put_beside")
+COMPOSABLE = ("put", "put_in", "stack", "stack_all", "open", "power_on", "pick", "hand_over", "put_down", "put_beside")
 HOLDS_AFTER = ("pick", "hand_over")  # a family that leaves the hand full ends a composition
 
 
 def generate(
-    n: int, heldout: bool, seed: int = 0, learned: list[LearnedSkill] | None = None, compose_p: float = 0.35
+    n: int, heldout: bool, seed: int = 0, learned: list[LearnedSkill] | None = None, compose_p: float = 0.4
 ) -> Iterator[Example]:
     """``n`` examples of the train or the held-out split (phrasings and scenes disjoint), each reachable.
 
@@ -379,6 +441,11 @@ def generate(
             ji, joiner = rng.choice(joins)
             cmd = joiner.format(a=cmd, b=q.text)
             tid = f"{tid}+{q.tid}+join/{ji}"
+        if rng.random() < WRAP_P and not any(cmd.lower().startswith(w.split("{c}")[0]) for w in WRAPS if w[0] != "{"):
+            wrap = [(i, w) for i, w in enumerate(WRAPS) if (i % HELDOUT_EVERY == HELDOUT_EVERY - 1) == heldout]
+            wi, w = rng.choice(wrap)
+            if not (family == "hand_over" and "for me" in w):
+                cmd, tid = w.format(c=cmd), f"{tid}+wrap/{wi}"
         try:
             found = search(stages, inst.scene, learned=learned or (), open_doors=inst.open_doors, facts=start)
         except NoPlanError:
@@ -394,8 +461,11 @@ def generate(
             continue
         goal = final_goal(stages)
         v = check(plan, inst.scene, goal, open_doors=inst.open_doors, learned=learned or (), facts=start)
-        if not v.feasible:
+        if not v.feasible:  # the search's calls, in the templates' words where those reach the goal too
             calls, plan = list(found.calls), found.plan
+            again = expand(calls, learned or (), inst.scene)
+            if check(again, inst.scene, goal, open_doors=inst.open_doors, learned=learned or (), facts=start).feasible:
+                plan = again
         uses_learned = any(c.name == "dmp_publish" for c in plan.calls())
         resolved, question = resolve_references(cmd, inst.scene)
         if question is not None:

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from llmhrc.core import LlmhrcError
+from llmhrc.core.catalog import Kind, kind_of_label
 from llmhrc.core.goals import (
     Goal,
     GoalSyntaxError,
@@ -132,8 +133,14 @@ class CaseResult:
 
 
 def _normal(goal: Goal) -> frozenset[Predicate]:
-    """A goal as a set, ``stacked`` either way up."""
-    return frozenset(Predicate(p.name, tuple(sorted(p.args))) if p.name == "stacked" else p for p in goal)
+    """A goal as a set, ``stacked`` either way up; one object ``on`` another is them stacked."""
+
+    def one(p: Predicate) -> Predicate:
+        if p.name == "on" and kind_of_label(p.args[1]) == Kind.GRASPABLE:
+            p = Predicate("stacked", p.args)
+        return Predicate(p.name, tuple(sorted(p.args))) if p.name == "stacked" else p
+
+    return frozenset(one(p) for p in goal)
 
 
 def evaluate_case(planner: Planner, case: CommandCase) -> CaseResult:

@@ -240,6 +240,7 @@ def evaluate(
                 llm=endpoint,
                 library=str(library) if library else None,
                 shots=shots if config.settings.shots is None else config.settings.shots,
+                second_look=config.settings.shots is None and shots == 0 and config.settings.mode == "goal",
             )
             specs = trial_specs(config, settings)
             if on_start:
@@ -261,7 +262,8 @@ def evaluate(
     meta.update(
         {
             "planner LLM": name,
-            "planner": f"{settings.mode} mode, {settings.shots} shot(s)",
+            "planner": f"{settings.mode} mode, {settings.shots} shot(s)"
+            + (", a second look with examples" if settings.second_look else ""),
             "detector": settings.detector,
             "tasks": f"{len(config.commands)} commands of a command set" if config.commands else ", ".join(ids),
             "trials per task": config.trials,

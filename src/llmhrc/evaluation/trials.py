@@ -104,8 +104,9 @@ class TrialSettings:
         library: the DMP library with the taught skills (HRC trials load it); None: none taught.
         detector: ``yolo`` (the default), ``segmentation`` (simulator masks) or ``truth``.
         weights: ONNX weights for ``yolo``; None = the default model.
-        mode, shots, examples, similarity, max_tokens: the planner's (``planner.defaults.make_planner``);
-            ``shots=None``: the default for the server, which ``runner.evaluate`` resolves.
+        mode, shots, examples, similarity, max_tokens, second_look: the planner's
+            (``planner.defaults.make_planner``); ``shots=None``: the default for the server, which
+            ``runner.evaluate`` resolves, with the second look that default comes with.
         settle_s: simulated seconds the world settles after the last step, before the goal is read.
     """
 
@@ -118,6 +119,7 @@ class TrialSettings:
     examples: str | None = None
     similarity: str = "minilm"
     max_tokens: int | None = None
+    second_look: bool = False
     settle_s: float = 0.5
 
 
@@ -365,6 +367,7 @@ def _planner(settings: TrialSettings, hrc: bool) -> Any:
         examples=settings.examples,
         similarity=settings.similarity,  # type: ignore[arg-type]
         max_tokens=settings.max_tokens,
+        second_look=settings.second_look,
     )
 
 
@@ -402,9 +405,10 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
     from llmhrc.planner.understanding import Refusal
     from llmhrc.planner.validate import PlanRejectedError
     from llmhrc.robot.sim.robot import SimConfig, SimHSR
-    from llmhrc.robot.sim.tasks import TASKS, appliance_facts, goal_holds, set_start
+    from llmhrc.robot.sim.tasks import TASKS, appliance_facts, goal_holds, set_start, shut_in_facts
     from llmhrc.robot.sim.truth import true_scene
     from llmhrc.runtime.executor import Executor
+    from llmhrc.runtime.perceive import recall_hidden
 
     if spec.task not in TASKS:
         raise KeyError(f"unknown task {spec.task!r}; tasks: {', '.join(TASKS)}")
@@ -416,9 +420,9 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
     command = spec.command or task.command
     with SimHSR(task.scene_spec(spec.seed), SimConfig()) as robot:
         set_start(robot.world, parse_goal(list(spec.start)))
-        facts = appliance_facts(robot.world)
+        facts = (*appliance_facts(robot.world), *shut_in_facts(robot.world))
         t = time.perf_counter()
-        scene = perceiver.scene(robot)
+        scene = recall_hidden(perceiver, perceiver.scene(robot), facts)
         rec.perceive_s = round(time.perf_counter() - t, 3)
         truth = true_scene(robot.world)
         match = match_labels(scene, truth)

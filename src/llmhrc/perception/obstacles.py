@@ -65,6 +65,8 @@ def free_place(
     *,
     clearance: float = 0.09,
     step: float = 0.03,
+    approach: np.ndarray | None = None,
+    within: float = np.inf,
 ) -> tuple[float, float] | None:
     """A free spot on the table for ``obj``, nearest to it, off every path in ``keep_clear``.
 
@@ -72,6 +74,9 @@ def free_place(
         table: ((x_min, x_max), (y_min, y_max)) of where things may be set down.
         keep_clear: (base_xy, target_xy) triangles (Algorithm 2's) the spot must lie outside.
         clearance: free table around the spot, beyond the objects' own footprints.
+        approach: the hand's horizontal approach direction: no object may stand in the lane the
+            hand comes along to the spot (``APPROACH_LANE`` deep, the hand's width wide).
+        within: the spot lies at most this far from ``obj``.
     """
     (x0, x1), (y0, y1) = table
     others = [o for o in scene.objects if o.name != obj.name and _kind(o.cls) not in (Kind.HANDLE, Kind.KNOB)]
@@ -80,14 +85,32 @@ def free_place(
     for x in np.arange(x0, x1 + 1e-9, step):
         for y in np.arange(y0, y1 + 1e-9, step):
             p = np.array([x, y])
+            d = float(np.linalg.norm(p - obj.p[:2]))
+            if d >= best_d or d > within:
+                continue
             if any(in_triangle(p, b, t) for b, t in keep_clear):
                 continue
             if any(_too_close(p, o, obj, clearance) for o in others):
                 continue
-            d = float(np.linalg.norm(p - obj.p[:2]))
-            if d < best_d:
-                best, best_d = (float(x), float(y)), d
+            if approach is not None and any(_in_lane(p, o, obj, approach) for o in others):
+                continue
+            best, best_d = (float(x), float(y)), d
     return best
+
+
+APPROACH_LANE = 0.45  # metres before a spot that the hand and what it carries sweep through
+HAND_HALF_WIDTH = 0.05  # the open fingers' half-width across the approach
+
+
+def _in_lane(p: np.ndarray, o: SceneObject, moving: SceneObject, approach: np.ndarray) -> bool:
+    """Whether ``o`` stands in the lane along which the hand brings ``moving`` to ``p``."""
+    a = np.asarray(approach[:2], dtype=float)
+    a = a / np.linalg.norm(a)
+    rel = o.p[:2] - p
+    back = -float(rel @ a)  # how far before the spot, along the approach
+    side = abs(float(rel @ np.array([-a[1], a[0]])))
+    reach = max(o.size[:2]) / 2.0 + max(HAND_HALF_WIDTH, max(moving.size[:2]) / 2.0)
+    return 0.0 < back < APPROACH_LANE and side < reach
 
 
 def _too_close(p: np.ndarray, o: SceneObject, moving: SceneObject, clearance: float) -> bool:

@@ -17,9 +17,11 @@ import numpy as np
 
 from llmhrc.core import Scene
 from llmhrc.core.catalog import NOUNS, Kind, kind_of_label
+from llmhrc.core.goals import Predicate
 from llmhrc.core.scene import class_of_label
 from llmhrc.planner.ambiguity import Clarification
 from llmhrc.planner.understanding import Understood
+from llmhrc.skills.templates import clean_targets
 
 SIMILARITY_MIN = 0.20  # cosine of command and goal sentence; see the module docstring
 CONFIRM = "confirm"  # the Clarification's cls of a confirmation question
@@ -89,6 +91,12 @@ ACTION_VERBS = frozenset(
         "keep",
         "make",
         "go",
+        "stick",
+        "lower",
+        "grasp",
+        "stand",
+        "run",
+        "swing",
     ]
 )
 # words a clause may open with that are no verb: it then names no action of its own
@@ -111,6 +119,10 @@ NOT_VERBS = frozenset(
         "both",
         "all",
         "everything",
+        "please",  # "I'd like the cup, please": a clause of politeness names no action
+        "now",
+        "for",
+        "thanks",
     ]
 )
 CLAUSE_OPENERS = ("please ", "first ", "then ", "now ", "and ", "also ", "afterwards ", "next ", "finally ",
@@ -153,6 +165,9 @@ KNOWN_WORDS = frozenset(
         "way",
         "one",
         "ones",
+        "two",
+        "three",
+        "stack",
     ]
 )
 
@@ -185,7 +200,7 @@ def unknown_nouns(command: str, scene: Scene) -> list[str]:
     tokens = re.findall(r"[a-z0-9_]+", command.lower().replace("'s", ""))
     out = []
     for prev, a, b in zip(["", *tokens], tokens, tokens[1:], strict=False):
-        word = b[:-1] if b.endswith("s") and b[:-1] in known else b
+        word = next((b[: -len(e)] for e in ("es", "s") if b.endswith(e) and b[: -len(e)] in known), b)
         if a in DEMONSTRATIVES and prev in NOT_BEFORE_DEMONSTRATIVE:
             continue
         if a in DETERMINERS and word not in known and not word.isdigit():
@@ -210,6 +225,18 @@ def unknown_actions(command: str, scene: Scene, taught: Iterable[str] = ()) -> l
     return out
 
 
+def gist(understood: Understood, scene: Scene) -> str:
+    """The goal's sentence, opened by "the table cleared" when it puts everything "clean the table" takes
+    into one container (its sentence lists objects only, far from the command in the MiniLM space)."""
+    words = understood.words()
+    final = set(understood.goal)
+    targets = clean_targets(scene)
+    into = {p.args[1] for p in final if p.name == "inside" and p.args[0] in targets}
+    if len(targets) > 1 and len(into) == 1 and all(Predicate("inside", (t, *into)) in final for t in targets):
+        return f"the table cleared: {words}"
+    return words
+
+
 def doubt(
     command: str, understood: Understood, scene: Scene, threshold: float = SIMILARITY_MIN, taught: Iterable[str] = ()
 ) -> str | None:
@@ -222,7 +249,7 @@ def doubt(
         return f"the command names {', '.join(strange)}, which I do not see here"
     if not named(command, understood, scene):
         return "the command names none of the objects of this goal"
-    sim = similarity(command, understood.words())
+    sim = similarity(command, gist(understood, scene))
     if sim < threshold:
         return f"the goal reads far from the command (similarity {sim:.2f} < {threshold:.2f})"
     return None

@@ -2,7 +2,8 @@
 
 Goal mode: the model translates the command into the understood goal (or a refusal) and a
 search finds the plan (``bench/results/planner_goal.json``). With the embedded model serving
-the shipped LoRA adapter: zero-shot prompts — the adapter was trained on them. With any other
+a LoRA adapter (the shipped one, or your own from ``llmhrc planner train``): zero-shot prompts —
+adapters are trained on them. With any other
 model (your own GGUF, a remote provider): the three nearest training commands by MiniLM as
 solved examples (the earlier skill mode measured 90% vs 16% zero-shot for the plain SmolLM2,
 ``bench/results/planner_adaptation.json``).
@@ -22,16 +23,17 @@ ADAPTER_MODE = "goal"  # what the shipped adapter was trained for (bench/results
 SHOTS_WITHOUT_ADAPTER = 3
 
 
-def serves_shipped_adapter(backend: LLMBackend) -> bool:
-    """Whether ``backend`` is the embedded server running the shipped planner adapter."""
-    from llmhrc.planner.backends.embedded import EmbeddedBackend, shipped_adapter
+def serves_adapter(backend: LLMBackend) -> bool:
+    """Whether ``backend`` is the embedded server running a LoRA adapter (the shipped one, or one
+    ``llmhrc planner train`` made: both are trained on zero-shot prompts)."""
+    from llmhrc.planner.backends.embedded import EmbeddedBackend
 
-    return isinstance(backend, EmbeddedBackend) and backend.server.lora == shipped_adapter()
+    return isinstance(backend, EmbeddedBackend) and backend.server.lora is not None
 
 
 def default_shots(backend: LLMBackend, mode: str = DEFAULT_MODE) -> int:
-    """0 for the adapted embedded model in the mode it was trained for (goal), else ``SHOTS_WITHOUT_ADAPTER``."""
-    return 0 if serves_shipped_adapter(backend) and mode == ADAPTER_MODE else SHOTS_WITHOUT_ADAPTER
+    """0 for the adapted embedded model in the mode adapters are trained for (goal), else ``SHOTS_WITHOUT_ADAPTER``."""
+    return 0 if serves_adapter(backend) and mode == ADAPTER_MODE else SHOTS_WITHOUT_ADAPTER
 
 
 def make_planner(
@@ -43,15 +45,24 @@ def make_planner(
     examples: str | Path | None = None,
     similarity: Similarity = "minilm",
     max_tokens: int | None = None,
+    second_look: bool | None = None,
 ) -> Planner:
-    """A planner on ``backend`` with the measured defaults; ``shots=None`` picks them per backend."""
+    """A planner on ``backend`` with the measured defaults; ``shots=None`` picks them per backend.
+
+    ``second_look``: a refusal or a goal to confirm is translated once more with the nearest
+    training commands as examples (``Planner.second_look``); None: with the zero-shot default.
+    """
     if mode not in MODES:
         raise ValueError(f"planner mode must be one of {', '.join(MODES)}, not {mode!r}")
     n = default_shots(backend, mode) if shots is None else shots
+    if second_look is None:  # zero-shot first (fast), examples only where its answer is in doubt
+        second_look = mode == "goal" and n == 0 and shots is None
+    again = SHOTS_WITHOUT_ADAPTER if second_look and mode == "goal" else 0
     return Planner(
         backend,
         list(learned or []),
         max_tokens=max_tokens,
         mode=mode,
         examples=retrieval_examples(examples, n, mode, similarity),
+        second_look=retrieval_examples(examples, again, mode, similarity, lazy=True) if again else None,
     )

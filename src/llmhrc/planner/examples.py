@@ -193,14 +193,21 @@ def retrieval_examples(
     shots: int = 3,
     mode: str = "skills",
     similarity: Similarity = "minilm",
+    lazy: bool = False,
 ) -> Callable[[str], list[tuple[str, str]]] | None:
     """``Planner.examples`` for retrieval-augmented few-shot: the ``shots`` nearest solved commands.
 
     ``path`` defaults to the training split shipped with the package; ``shots=0`` gives None (zero-shot).
+    ``lazy``: read the file and embed it on the first command (a second look that is seldom needed).
     """
     if shots <= 0:
         if path is not None:
             read_examples(path)  # a broken file given on purpose is an error, even when zero-shot leaves it unused
         return None
+    if lazy:  # the bank (its MiniLM embeddings: a minute the first time) only when first asked
+        from functools import cache
+
+        first = cache(lambda: ExampleBank.from_file(path or shipped_examples(), similarity))
+        return lambda command: first().examples(command, shots, mode)
     bank = ExampleBank.from_file(path or shipped_examples(), similarity)
     return lambda command: bank.examples(command, shots, mode)

@@ -24,7 +24,7 @@ from llmhrc.core.text import command_text
 from llmhrc.planner.ambiguity import Clarification, missing_objects, resolve_references
 from llmhrc.planner.backends.base import LLMBackend, Message
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
-from llmhrc.planner.confirm import confirmation, doubt
+from llmhrc.planner.confirm import CONFIRM, confirmation, doubt
 from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
@@ -110,6 +110,9 @@ class Planner:
             command (``planner.confirm``).
         examples: solved examples for a command — (command, answer) pairs shown to the
             model as earlier turns (retrieval-augmented few-shot); None for zero-shot.
+        second_look: goal mode: examples for one more translation when the first ends in a refusal
+            or a goal to confirm (a zero-shot answer's usual misses); its outcome is final unless its
+            answers are invalid, when the first stands. None: the first outcome stands.
     """
 
     backend: LLMBackend
@@ -121,6 +124,7 @@ class Planner:
     mode: str = "motions"
     examples: Callable[[str], list[tuple[str, str]]] | None = None
     confirm: bool = True
+    second_look: Callable[[str], list[tuple[str, str]]] | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -136,9 +140,14 @@ class Planner:
             return 16 + self.max_subtasks * 40
         return 16 + self.max_subtasks * (48 + self.max_calls * 28)
 
-    def messages(self, command: str, scene: Scene) -> list[Message]:
+    def messages(
+        self, command: str, scene: Scene, examples: Callable[[str], list[tuple[str, str]]] | None = None
+    ) -> list[Message]:
+        """The conversation for ``command``: the system prompt, solved examples (``examples``, by
+        default the planner's own) as earlier turns, the command."""
+        examples = examples or self.examples
         shots: list[Message] = []
-        for cmd, answer in self.examples(command) if self.examples else ():
+        for cmd, answer in examples(command) if examples else ():
             shots += [{"role": "user", "content": cmd}, {"role": "assistant", "content": answer}]
         if self.mode == "goal":
             system = understanding_prompt(scene, self.learned)
@@ -215,7 +224,13 @@ class Planner:
             return question
         t0 = time.perf_counter()
         if self.mode == "goal":
-            return self._plan_goal(resolved, scene, open_doors, facts, understood, t0)
+            out = self._plan_goal(resolved, scene, open_doors, facts, understood, t0)
+            if understood is None and self.second_look is not None and _doubtful(out):
+                try:
+                    return self._plan_goal(resolved, scene, open_doors, facts, None, t0, self.second_look)
+                except PlanRejectedError:
+                    return out  # no valid second answer: the first outcome stands
+            return out
         messages = self.messages(resolved, scene)
         schema = self.schema(scene)
         answers: list[str] = []
@@ -274,13 +289,14 @@ class Planner:
         facts: Iterable[Predicate],
         understood: Understood | None,
         t0: float,
+        examples: Callable[[str], list[tuple[str, str]]] | None = None,
     ) -> PlanResult | Clarification | Refusal:
         """Goal mode: translate (one repair round), refuse or confirm, then search for the plan."""
         answers: list[str] = []
         first_problems: list[str] = []
         attempts = 0
         if understood is None:
-            messages = self.messages(command, scene)
+            messages = self.messages(command, scene, examples)
             schema = self.schema(scene)
             for attempt in (1, 2):
                 attempts = attempt
@@ -380,6 +396,11 @@ class Planner:
                 calls.append(c)
             subtasks.append(SubTask(st.description, tuple(calls)))
         return Plan(tuple(subtasks), plan.goal), notes
+
+
+def _doubtful(out: PlanResult | Clarification | Refusal) -> bool:
+    """Whether a goal-mode outcome is one a second translation should check: a refusal, or a goal to confirm."""
+    return isinstance(out, Refusal) or (isinstance(out, Clarification) and out.cls == CONFIRM)
 
 
 def with_repair(messages: list[Message], answer: str, request: str) -> list[Message]:

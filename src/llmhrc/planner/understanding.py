@@ -176,21 +176,23 @@ def understanding_schema(scene: Scene, max_stages: int = MAX_STAGES) -> dict[str
 
 
 def understanding_prompt(scene: Scene, learned: Iterable[LearnedSkill] = ()) -> str:
-    """The system prompt: what to answer, the facts a goal is made of, the scene."""
-    from llmhrc.planner.prompt import describe_scene
+    """The system prompt: what to answer and the facts a goal is made of, then the taught skills and the scene.
 
+    What varies per command comes last, so a server's prompt cache keeps the rest between commands.
+    """
     preds = "\n".join(f"- {n}({', '.join('ab'[:k])}): {d}" for n, (k, d) in PREDICATES.items())
     taught = [f"- {s.name}: {s.description}" for s in by_name_only(learned)]
+    things = [n for n in scene.names() if kind_of_label(n) not in (Kind.HANDLE, Kind.KNOB)]
     parts = [
         "You translate a command for a kitchen robot into the goal it asks for. Do not plan how.",
         "A goal is a list of stages in order; each stage is a list of facts that must then hold:\n" + preds,
-        describe_scene(scene),
-        *(["Taught skills:\n" + "\n".join(taught)] if taught else []),
         'Answer with JSON only. "warm up the apple": {"goal":[["inside(apple, microwave)","door_closed(microwave)",'
         '"powered(microwave)"]]}. "open the microwave, then put the apple in it": {"goal":[["door_open(microwave)"],'
         '["inside(apple, microwave)"]]}. If the command is not a request for this robot, asks for an action it has no '
         'skill for, or names something not in the scene: {"refuse":"not_a_request"|"no_skill"|"no_object",'
         '"about":"<the action or the missing thing>"}.',
+        *(["Taught skills:\n" + "\n".join(taught)] if taught else []),
+        f"Objects here: {', '.join(things) or 'nothing'}.",
     ]
     return "\n\n".join(parts)
 

@@ -129,6 +129,12 @@ def free_spot(container: SceneObject, scene: Scene, held: Held | None) -> tuple[
     return float(x), float(y), float(top)
 
 
+def cavity_floor(appliance: SceneObject) -> np.ndarray:
+    """The middle of ``appliance``'s cavity floor, in the world: where something put inside it stands."""
+    (x0, x1), (y0, y1), (z0, _) = APPLIANCES[appliance.cls].cavity
+    return appliance.p + rot_z(appliance.yaw) @ np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0, z0])
+
+
 def resolve(name: str, scene: Scene, *, held: Held | None, workspace_yaw: float) -> Target:
     """Resolve ``name`` in ``scene``; raises UnknownObjectError or InvalidArgumentError."""
     t = TargetName.parse(name)

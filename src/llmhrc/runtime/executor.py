@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult, Plan, Pose, Scene, SceneObject
-from llmhrc.core.catalog import CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
+from llmhrc.core.catalog import BESIDE_MAX, CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
 from llmhrc.core.scene import PLACES, TargetName
 from llmhrc.perception.obstacles import free_place, obstacles_between
@@ -31,6 +31,7 @@ from llmhrc.runtime.sequence import CallRecord, PlayableSkill, execute_call
 from llmhrc.skills.learned import DMP_PUBLISH
 
 MAX_REMOVALS = 3
+BESIDE_CLEARANCES = (0.09, 0.05, 0.03, 0.02)  # free table around a spot beside another object, roomiest first
 # an object must stand this much nearer the base than the target to be in the way: neighbours on
 # the table beside the target are inside the paper's triangle but not on the hand's path
 OBSTACLE_SHORT_OF = 0.08
@@ -255,12 +256,28 @@ class Executor:
         if held is None:
             return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the hand holds nothing to set down")
         what = scene.get(held.name) if held.name in scene else SceneObject(held.name, held.cls, (0.0, 0.0, 0.0))
+        area = self.robot.table_area()
+        approach = self.robot.table_place_pose(area[0][0], area[1][0]).rotation[:, 2]
         if target.suffix == "_beside":
             near = scene.get(target.base)  # raises UnknownObjectError → a perception miss
-            what = SceneObject(what.name, what.cls, near.position, what.size)
-        spot = free_place(scene, what, self.robot.table_area(), [])
-        if spot is None:
-            return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the table has no free spot for {held.name}")
+            beside = SceneObject(what.name, what.cls, near.position, what.size)
+            # the roomiest spot that is still beside it
+            spot = next(
+                (
+                    s
+                    for c in BESIDE_CLEARANCES
+                    if (s := free_place(scene, beside, area, [], clearance=c, approach=approach, within=BESIDE_MAX))
+                ),
+                None,
+            )
+            if spot is None:
+                return MotionResult.failed(
+                    Failure.UNREACHABLE, f"{call}: the table has no free spot for {held.name} beside {target.base}"
+                )
+        else:
+            spot = free_place(scene, what, area, [], approach=approach)
+            if spot is None:
+                return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the table has no free spot for {held.name}")
         self.bus.emit(EventKind.MESSAGE, text=f"{call}: setting {held.name} down at ({spot[0]:.2f}, {spot[1]:.2f})")
         return self.robot.table_place_pose(*spot)
 

@@ -7,18 +7,22 @@ the head camera and detects (YOLO, or the simulator's segmentation as a referenc
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from llmhrc.core import LlmhrcError, Scene
+from llmhrc.core import LlmhrcError, Scene, SceneObject
 from llmhrc.core.camera import CameraFrame
+from llmhrc.core.catalog import GRASPABLES, Kind, kind_of_label
+from llmhrc.core.goals import Predicate
+from llmhrc.core.scene import class_of_label
 from llmhrc.perception.detection import Detector
 from llmhrc.perception.pipeline import Percept, perceive_frame, to_scene
 from llmhrc.perception.tracking import LabelTracker, merge_scan
 from llmhrc.robot.base import Robot
+from llmhrc.robot.targets import cavity_floor
 
 # where a head scan looks, relative to the robot: along the table front, a little above its top
 SCAN_OFFSETS = (1.1, 0.55, 0.0, -0.55, -1.1)
@@ -51,6 +55,14 @@ class RemembersPlacements(Protocol):
     """A perceiver told where the hand put an object down, for an object then out of the camera's sight."""
 
     def placed(self, label: str, position: tuple[float, float, float]) -> None: ...
+
+
+@runtime_checkable
+class RemembersHidden(Protocol):
+    """A perceiver told of an object no scan can see now (inside a closed appliance): it keeps the
+    object there until a scan sees it."""
+
+    def remember(self, obj: SceneObject) -> None: ...
 
 
 @dataclass
@@ -89,6 +101,12 @@ class ScanPerceiver:
             p = np.asarray(position, float)
             self.known[label] = replace(self.known[label], position=p, surface=p, truncated=False)
 
+    def remember(self, obj: SceneObject) -> None:
+        """``obj`` is where it is said to be, out of the camera's sight; a scan that sees it takes over."""
+        if obj.name not in self.known:
+            p = obj.p
+            self.known[obj.name] = Percept(obj.cls, 0.0, (0.0, 0.0, 0.0, 0.0), p, p, obj.size)
+
     def scene(self, robot: Robot) -> Scene:
         result = scan_scene(robot, self.detector, offsets=self.offsets)
         self.last = result
@@ -113,6 +131,29 @@ class TruthPerceiver:
         if not isinstance(robot, SimHSR):
             raise LlmhrcError("truth perception reads the simulator; on this robot perceive with a detector (yolo)")
         return true_scene(robot.world)
+
+
+def recall_hidden(perceiver: Perceiver, scene: Scene, facts: Iterable[Predicate]) -> Scene:
+    """``scene`` with each object that ``facts`` put inside a closed appliance and no scan saw: it
+    stands on the appliance's cavity floor, and a perceiver that ``RemembersHidden`` keeps it there
+    until a scan sees it. An object whose label perception gave to another object is left out."""
+    facts = tuple(facts)
+    opened = {p.args[0] for p in facts if p.name == "door_open"}
+    added: list[SceneObject] = []
+    for p in facts:
+        obj, where = p.args[0] if p.args else "", p.args[-1] if p.args else ""
+        cls = class_of_label(obj)
+        if p.name != "inside" or obj in scene or where in opened or where not in scene or cls not in GRASPABLES:
+            continue
+        if kind_of_label(where) is not Kind.APPLIANCE:
+            continue
+        g = GRASPABLES[cls]
+        x, y, z = (float(v) for v in cavity_floor(scene.get(where)))
+        hidden = SceneObject(obj, cls, (x, y, z + g.height / 2.0), (2 * g.radius, 2 * g.radius, g.height))
+        if isinstance(perceiver, RemembersHidden):
+            perceiver.remember(hidden)
+        added.append(hidden)
+    return Scene((*scene.objects, *added)) if added else scene
 
 
 def scan_scene(

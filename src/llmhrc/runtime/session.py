@@ -39,8 +39,15 @@ from llmhrc.robot.base import Robot
 from llmhrc.runtime.control import RunControl
 from llmhrc.runtime.events import EventBus, EventKind, RunLog, new_run_id
 from llmhrc.runtime.executor import Executor
-from llmhrc.runtime.perceive import ScanPerceiver, TruthPerceiver
-from llmhrc.runtime.session_views import annotated_scan, jpeg, plan_view, track_step
+from llmhrc.runtime.perceive import ScanPerceiver, TruthPerceiver, recall_hidden
+from llmhrc.runtime.session_views import (
+    QuestionView,
+    SessionStatus,
+    annotated_scan,
+    jpeg,
+    plan_view,
+    track_step,
+)
 from llmhrc.runtime.setup import (
     DEMONSTRATORS,
     SessionConfig,
@@ -483,31 +490,28 @@ class Session:
         self._worker.idle.wait(timeout)
         return self.state
 
-    def status(self) -> dict[str, Any]:
+    def status(self) -> SessionStatus:
         with self._lock:
-            return {
-                "state": self.state,
-                "command": self.command,
-                "plan": self._plan_json() if self.plan is not None else None,
-                "feasible": None if self.verdict is None else self.verdict.feasible,
-                "blocked": self._blocked() if self.state == State.REVIEW else None,
-                "reason": self.reason or (self.verdict.reason if self.verdict else ""),
-                "question": None
-                if self.question is None
-                else {"question": self.question.question, "choices": list(self.question.choices)},
-                "understood": None
-                if self.understood is None
-                else {"words": self.understood.words(), "goal": self.understood.to_json()["goal"]},
-                "refusal": None if self.refusal is None else self.refusal.to_json(),
-                "help": self.help,
-                "teach": None if self.proposal is None else self.proposal.to_dict(),
-                "teaching": self._teaching,
-                "success": self.success,
-                "run": self.run_id,
-                "log": str(self.log.path) if self.log else "",
-                "sim_time": round(self.robot.time, 3),
-                "library": str(self.library.path),
-            }
+            q = self.question
+            return SessionStatus(
+                state=self.state,
+                command=self.command,
+                plan=plan_view(self.plan, self.verdict, self._status) if self.plan is not None else None,
+                feasible=None if self.verdict is None else self.verdict.feasible,
+                blocked=self._blocked() if self.state == State.REVIEW else None,
+                reason=self.reason or (self.verdict.reason if self.verdict else ""),
+                question=None if q is None else QuestionView(q.question, tuple(q.choices)),
+                understood=self.understood,
+                refusal=self.refusal,
+                help=self.help,
+                teach=self.proposal,
+                teaching=self._teaching,
+                success=self.success,
+                run=self.run_id,
+                log=str(self.log.path) if self.log else "",
+                sim_time=round(self.robot.time, 3),
+                library=str(self.library.path),
+            )
 
     def camera_jpeg(self) -> bytes | None:
         """The latest head-camera frame (detections drawn after a scan) as JPEG."""
@@ -590,9 +594,9 @@ class Session:
     def _plan_work(self, command: str, understood: Understood | None = None) -> None:
         self.state = State.PLANNING
         t0 = time.perf_counter()
-        scene = self._executor().perceive()
-        self._last_scene = self._plan_scene = scene
         self._facts = self.world.facts()
+        scene = recall_hidden(self.perceiver, self._executor().perceive(), self._facts)
+        self._last_scene = self._plan_scene = scene
         self._annotate_scan()
         try:
             planner = self.planner
@@ -861,4 +865,4 @@ class Session:
 
     def _plan_json(self) -> dict[str, Any]:
         assert self.plan is not None
-        return plan_view(self.plan, self.verdict, self._status)
+        return plan_view(self.plan, self.verdict, self._status).to_json()

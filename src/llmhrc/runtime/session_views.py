@@ -1,17 +1,20 @@
-"""What a Session shows: the plan with each step's status, the head camera with the scan's detections."""
+"""What a Session shows: its status, the plan with each step's status, the head camera with its detections."""
 
 from __future__ import annotations
 
 import io
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 from llmhrc.core import Plan
 from llmhrc.planner.feasibility import Verdict
+from llmhrc.planner.understanding import Refusal, Understood
 from llmhrc.runtime.events import Event, EventKind
 from llmhrc.runtime.perceive import ScanResult
-from llmhrc.runtime.teach import teach_task_for
+from llmhrc.runtime.states import State
+from llmhrc.runtime.teach import TeachProposal, teach_task_for
 
 StepStatus = dict[tuple[int, int], str]  # (sub-task, call) → running / ok / failed
 
@@ -30,32 +33,116 @@ def track_step(status: StepStatus, ev: Event) -> None:
         status[key] = "failed"
 
 
-def plan_view(plan: Plan, verdict: Verdict | None, status: StepStatus) -> dict[str, Any]:
-    """The plan as the supervisor and ``llmhrc run`` show it: sub-tasks, calls, statuses, the goal."""
+@dataclass(frozen=True)
+class CallView:
+    """One motion call of the plan: its code and ``pending``, ``running``, ``ok`` or ``failed``."""
+
+    text: str
+    status: str
+
+
+@dataclass(frozen=True)
+class SubTaskView:
+    """One sub-task: its calls, its status (as its calls'), whether the feasibility check fails it
+    there, and whether a demonstration can teach it."""
+
+    description: str
+    status: str
+    calls: tuple[CallView, ...]
+    infeasible: bool
+    teachable: bool
+
+
+@dataclass(frozen=True)
+class PlanView:
+    """The plan as the supervisor and ``llmhrc run`` show it."""
+
+    subtasks: tuple[SubTaskView, ...]
+    goal: tuple[str, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def plan_view(plan: Plan, verdict: Verdict | None, status: StepStatus) -> PlanView:
+    """The plan with each call's status and the feasibility verdict's step."""
     failed_at = verdict.failed_at if verdict else None
     subtasks = []
     for i, st in enumerate(plan.subtasks):
-        calls = [{"text": str(c), "status": status.get((i, j), "pending")} for j, c in enumerate(st.calls)]
-        states = {c["status"] for c in calls}
-        overall = (
-            "failed"
-            if "failed" in states
-            else "running"
-            if "running" in states
-            else "ok"
-            if states == {"ok"}
-            else "pending"
-        )
+        calls = tuple(CallView(str(c), status.get((i, j), "pending")) for j, c in enumerate(st.calls))
+        states = {c.status for c in calls}
+        overall = next((s for s in ("failed", "running") if s in states), "ok" if states == {"ok"} else "pending")
         subtasks.append(
-            {
-                "description": st.description,
-                "status": overall,
-                "calls": calls,
-                "infeasible": bool(failed_at and failed_at[0] == i),
-                "teachable": teach_task_for(st.description) is not None,
-            }
+            SubTaskView(
+                st.description,
+                overall,
+                calls,
+                bool(failed_at and failed_at[0] == i),
+                teach_task_for(st.description) is not None,
+            )
         )
-    return {"subtasks": subtasks, "goal": [str(p) for p in plan.goal]}
+    return PlanView(tuple(subtasks), tuple(str(p) for p in plan.goal))
+
+
+@dataclass(frozen=True)
+class QuestionView:
+    """A question to the person and the answers it takes."""
+
+    question: str
+    choices: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SessionStatus:
+    """Where a Session stands: its state, the command's understood goal or refusal, the plan and its
+    verdict, what it asks, the teaching under way, the outcome; ``to_json`` for the supervisor's API.
+
+    Attributes:
+        blocked: why the plan must not run as it is (``review`` only), else None.
+        help: the failed step and the options offered (``needs_help``), else None.
+        teaching: the sub-task being taught, else None.
+        success: whether the goal held at the end; None before the end.
+    """
+
+    state: State
+    command: str | None
+    plan: PlanView | None
+    feasible: bool | None
+    blocked: str | None
+    reason: str
+    question: QuestionView | None
+    understood: Understood | None
+    refusal: Refusal | None
+    help: dict[str, Any] | None
+    teach: TeachProposal | None
+    teaching: int | None
+    success: bool | None
+    run: str | None
+    log: str
+    sim_time: float
+    library: str
+
+    def to_json(self) -> dict[str, Any]:
+        u = self.understood
+        return {
+            "state": str(self.state),
+            "command": self.command,
+            "plan": None if self.plan is None else self.plan.to_json(),
+            "feasible": self.feasible,
+            "blocked": self.blocked,
+            "reason": self.reason,
+            "question": None if self.question is None else asdict(self.question),
+            "understood": None if u is None else {"words": u.words(), "goal": u.to_json()["goal"]},
+            "refusal": None if self.refusal is None else self.refusal.to_json(),
+            "help": self.help,
+            "teach": None if self.teach is None else self.teach.to_dict(),
+            "teaching": self.teaching,
+            "success": self.success,
+            "run": self.run,
+            "log": self.log,
+            "sim_time": self.sim_time,
+            "library": self.library,
+        }
 
 
 def annotated_scan(last: ScanResult) -> np.ndarray | None:

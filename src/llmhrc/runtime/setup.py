@@ -73,7 +73,8 @@ class TaskWorld(Protocol):
     """What the Session knows of the task beyond what perception sees."""
 
     def facts(self) -> tuple[Predicate, ...]:
-        """What holds now that the camera cannot see (a knob turned on, a door open)."""
+        """What holds now that the camera cannot see (a knob turned on, a door open, an apple inside
+        the closed microwave: ``runtime.perceive.recall_hidden`` adds such objects to the scene)."""
         ...
 
     def open_doors(self) -> tuple[str, ...]:
@@ -102,9 +103,9 @@ class SimTaskWorld:
     task: str | None
 
     def facts(self) -> tuple[Predicate, ...]:
-        from llmhrc.robot.sim.tasks import appliance_facts
+        from llmhrc.robot.sim.tasks import appliance_facts, shut_in_facts
 
-        return appliance_facts(self.robot.world)
+        return (*appliance_facts(self.robot.world), *shut_in_facts(self.robot.world))
 
     def open_doors(self) -> tuple[str, ...]:
         from llmhrc.robot.sim.tasks import TASKS

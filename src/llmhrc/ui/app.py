@@ -42,6 +42,7 @@ from llmhrc.core.jsonsafe import JSONInputError
 from llmhrc.core.jsonsafe import loads as json_loads
 from llmhrc.core.text import MAX_COMMAND_LENGTH, command_text
 from llmhrc.runtime.events import Event, EventBus
+from llmhrc.runtime.session_views import SessionStatus
 from llmhrc.ui.auth import LOCAL_HOSTS, TokenMiddleware, send_http_error
 
 STATIC = Path(__file__).parent / "static"
@@ -97,7 +98,7 @@ class SupervisedSession(Protocol):
     def teach_stop(self) -> dict[str, Any]: ...
     def teach_save(self, names: dict[str, str] | None = None, replace: bool = False) -> dict[str, Any]: ...
     def teach_discard(self) -> None: ...
-    def status(self) -> dict[str, Any]: ...
+    def status(self) -> SessionStatus: ...
     def camera_jpeg(self) -> bytes | None: ...
     def taught_skills(self) -> list[Any]: ...
 
@@ -354,31 +355,31 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
     def command(body: CommandRequest) -> dict[str, Any]:
         """Give the robot a command: perceive and plan in the background; a question or the plan comes as an event."""
         session.submit(body.command)
-        return session.status()
+        return session.status().to_json()
 
     @api.post("/answer", tags=["run"])
     def answer(body: AnswerRequest) -> dict[str, Any]:
         """Answer the planner's question with one of its choices."""
         session.answer(body.choice)
-        return session.status()
+        return session.status().to_json()
 
     @api.post("/approve", tags=["run"])
     def approve() -> dict[str, Any]:
         """Run the plan under review; after a failed step, run it again from that step (retry)."""
         session.approve()
-        return session.status()
+        return session.status().to_json()
 
     @api.post("/approve_anyway", tags=["run"])
     def approve_anyway() -> dict[str, Any]:
         """Run a sub-task that the feasibility check doubts with the basic library all the same."""
         session.approve_anyway()
-        return session.status()
+        return session.status().to_json()
 
     @api.post("/skip", tags=["run"])
     def skip() -> dict[str, Any]:
         """Go on after the failed step, leaving it undone."""
         session.skip()
-        return session.status()
+        return session.status().to_json()
 
     for verb, summary, doc in (
         ("pause", "Pause", "Pause the run (or a demonstration): the robot holds where it is, mid-motion included."),
@@ -394,8 +395,8 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
     @api.get("/plan", tags=["plan"])
     def plan() -> dict[str, Any]:
         """The current plan with each sub-task's and call's status (pending, running, ok, failed)."""
-        st = session.status()
-        return {"state": st.get("state"), "plan": st.get("plan")}
+        st = session.status().to_json()
+        return {"state": st["state"], "plan": st["plan"]}
 
     @api.post("/plan", tags=["plan"])
     def edit_plan(body: PlanEditRequest) -> dict[str, Any]:
@@ -407,7 +408,7 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
         """Start recording a demonstration of a sub-task."""
         body = body or TeachStartRequest()
         session.teach_start(body.subtask, body.demonstrator)
-        return session.status()
+        return session.status().to_json()
 
     @api.post("/teach/teleop", tags=["teach"])
     def teach_teleop(body: TeleopRequest) -> dict[str, str]:
@@ -434,12 +435,12 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
     def teach_discard() -> dict[str, Any]:
         """Throw the demonstration away."""
         session.teach_discard()
-        return session.status()
+        return session.status().to_json()
 
     @api.get("/status", tags=["run"])
     def status() -> dict[str, Any]:
         """The session's state, command, plan, question, help request and teaching proposal."""
-        return session.status()
+        return session.status().to_json()
 
     @api.get("/skills", tags=["skills"])
     def skills() -> list[dict[str, Any]]:
@@ -477,7 +478,7 @@ def _control(session: SupervisedSession, verb: str) -> Callable[[], Any]:
     async def control() -> dict[str, Any]:
         # on the event loop, not in the thread pool: a stop must not queue behind slow requests
         getattr(session, verb)()
-        return await run_in_threadpool(session.status)
+        return (await run_in_threadpool(session.status)).to_json()
 
     control.__name__ = verb
     return control

@@ -17,6 +17,7 @@ import numpy as np
 from llmhrc.core import Scene
 from llmhrc.core.catalog import (
     APPLIANCES,
+    BESIDE_MAX,
     CLEAN_CLASSES,
     CONTAINERS,
     DOOR_CLOSED,
@@ -35,7 +36,6 @@ OPEN_ANGLE_DEG = 88.0  # how far base_cycle_move swings a door open
 KNOB_TURN_DEG = 90.0
 KNOB_OFF = 0.35  # radians (20°): a knob turned back this far is off
 HANDOVER_TOLERANCE = 0.12  # metres from the hand-over point that count as held out to the person
-BESIDE_MAX = 0.25  # metres between the centres of two objects side by side
 
 
 def door_angle(world: World, appliance: str) -> float:
@@ -208,6 +208,17 @@ def appliance_facts(world: World) -> tuple[Predicate, ...]:
             out.append(Predicate("door_open", (a,)))
         if APPLIANCES[a].has_knob and knob_angle(world, a) >= KNOB_ON:
             out.append(Predicate("powered", (a,)))
+    return tuple(out)
+
+
+def shut_in_facts(world: World) -> tuple[Predicate, ...]:
+    """What stands inside an appliance whose door is closed, where no camera sees it (what the robot
+    knows from having put it there, or from being told)."""
+    out: list[Predicate] = []
+    for a in world.spec.appliances:
+        if door_angle(world, a) > DOOR_CLOSED:
+            continue
+        out += [Predicate("inside", (o, a)) for o in world.spec.objects if inside_appliance(world, o, a)]
     return tuple(out)
 
 
