@@ -233,6 +233,8 @@ def evaluate(
             meta["taught skills"] = "; ".join(
                 f"{k}: {', '.join(v.get('skills', [])) or 'not taught'}" for k, v in taught.items()
             )
+        from llmhrc.planner.defaults import default_second_look
+
         with _llm(llm, provider or {}) as (endpoint, shots, name):
             say(f"planner LLM: {name}")
             settings = replace(
@@ -240,7 +242,7 @@ def evaluate(
                 llm=endpoint,
                 library=str(library) if library else None,
                 shots=shots if config.settings.shots is None else config.settings.shots,
-                second_look=config.settings.shots is None and shots == 0 and config.settings.mode == "goal",
+                second_look=default_second_look(config.settings.mode, config.settings.shots, shots),
             )
             specs = trial_specs(config, settings)
             if on_start:

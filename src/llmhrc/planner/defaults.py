@@ -36,6 +36,12 @@ def default_shots(backend: LLMBackend, mode: str = DEFAULT_MODE) -> int:
     return 0 if serves_adapter(backend) and mode == ADAPTER_MODE else SHOTS_WITHOUT_ADAPTER
 
 
+def default_second_look(mode: str, shots: int | None, resolved: int) -> bool:
+    """Whether a planner gets a second look by default: in goal mode, zero-shot by default
+    (``shots`` not given and ``resolved`` to 0) — examples only where its answer is in doubt."""
+    return mode == "goal" and shots is None and resolved == 0
+
+
 def make_planner(
     backend: LLMBackend,
     learned: list[LearnedSkill] | None = None,
@@ -55,8 +61,8 @@ def make_planner(
     if mode not in MODES:
         raise ValueError(f"planner mode must be one of {', '.join(MODES)}, not {mode!r}")
     n = default_shots(backend, mode) if shots is None else shots
-    if second_look is None:  # zero-shot first (fast), examples only where its answer is in doubt
-        second_look = mode == "goal" and n == 0 and shots is None
+    if second_look is None:
+        second_look = default_second_look(mode, shots, n)
     again = SHOTS_WITHOUT_ADAPTER if second_look and mode == "goal" else 0
     return Planner(
         backend,

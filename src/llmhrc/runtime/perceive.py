@@ -139,11 +139,13 @@ def recall_hidden(perceiver: Perceiver, scene: Scene, facts: Iterable[Predicate]
     until a scan sees it. An object whose label perception gave to another object is left out."""
     facts = tuple(facts)
     opened = {p.args[0] for p in facts if p.name == "door_open"}
-    added: list[SceneObject] = []
+    added: dict[str, SceneObject] = {}
     for p in facts:
-        obj, where = p.args[0] if p.args else "", p.args[-1] if p.args else ""
+        if p.name != "inside":
+            continue
+        obj, where = p.args
         cls = class_of_label(obj)
-        if p.name != "inside" or obj in scene or where in opened or where not in scene or cls not in GRASPABLES:
+        if obj in scene or obj in added or cls not in GRASPABLES or where in opened or where not in scene:
             continue
         if kind_of_label(where) is not Kind.APPLIANCE:
             continue
@@ -152,8 +154,8 @@ def recall_hidden(perceiver: Perceiver, scene: Scene, facts: Iterable[Predicate]
         hidden = SceneObject(obj, cls, (x, y, z + g.height / 2.0), (2 * g.radius, 2 * g.radius, g.height))
         if isinstance(perceiver, RemembersHidden):
             perceiver.remember(hidden)
-        added.append(hidden)
-    return Scene((*scene.objects, *added)) if added else scene
+        added[obj] = hidden
+    return Scene((*scene.objects, *added.values())) if added else scene
 
 
 def scan_scene(
