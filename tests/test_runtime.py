@@ -84,7 +84,7 @@ def _reaching(robot):
 def test_pause_holds_the_robot_mid_motion_and_resume_finishes_it(robot):
     control, t, result = _reaching(robot)
     control.pause()
-    time.sleep(0.05)
+    assert control.wait_held(30.0)  # the control step under way finishes, then the loop waits
     frozen_time, frozen_q = robot.time, robot.q()
     time.sleep(0.3)
     assert robot.time == frozen_time and np.array_equal(robot.q(), frozen_q)  # nothing advanced while paused
@@ -407,3 +407,10 @@ def test_put_beside_with_no_room_beside_the_other_says_so_and_keeps_the_object_i
     out, (ok, _), held = _put_beside(24)  # a cup on one side, the storage box on the other
     assert out.status == "needs_help" and "no free spot for apple beside plate" in out.detail
     assert not ok and held == "apple"  # not set down somewhere else
+
+
+def test_wait_held_is_false_when_nothing_paused_the_robot():
+    control = RunControl()
+    assert not control.wait_held(0.05)  # not paused: nothing to wait for
+    control.pause()
+    assert not control.wait_held(0.05)  # paused, but no control loop has reached a wait yet

@@ -144,7 +144,8 @@ def test_a_person_commands_reviews_pauses_and_sees_the_task_succeed(served, tab,
     page.click("#btn-pause")
     expect(state).to_have_attribute("data-state", "paused")
     expect(page.locator("#btn-resume")).to_be_enabled()
-    time.sleep(0.3)  # the control step that was under way when the pause came finishes
+    # the control step under way when the pause came finishes first (slow on a loaded machine)
+    assert session.control.wait_held(30.0), "the robot did not hold after the pause"
     held = _sim_time(session)
     time.sleep(1.0)
     assert _sim_time(session) == held, "the simulation ran on while paused"

@@ -43,6 +43,7 @@ class RunControl:
         self._requested_at: float | None = None
         self._robot: Stoppable | None = None
         self._pace: tuple[float, float] | None = None  # (wall, sim) at the last pacing anchor
+        self._holding = threading.Event()  # set while the robot's loop or the run waits in a pause
 
     # -- wiring ---------------------------------------------------------------------------------
 
@@ -57,8 +58,7 @@ class RunControl:
     def on_tick(self) -> None:
         """Called by the robot every control step: wait while paused, keep to real time if asked."""
         if not self._running.is_set():
-            while not self._running.wait(0.01):
-                pass
+            self._wait_running(0.01)
             self._pace = None
         if self.realtime > 0 and self._robot is not None and not self._stop.is_set():
             now, sim = time.perf_counter(), self._robot.time
@@ -69,6 +69,14 @@ class RunControl:
                 time.sleep(min(ahead, 0.1))
 
     # -- requests (any thread) ------------------------------------------------------------------
+
+    def _wait_running(self, poll: float) -> None:
+        self._holding.set()
+        try:
+            while not self._running.wait(poll):
+                pass
+        finally:
+            self._holding.clear()
 
     @property
     def paused(self) -> bool:
@@ -81,6 +89,11 @@ class RunControl:
     def pause(self) -> None:
         if not self._stop.is_set():
             self._running.clear()
+
+    def wait_held(self, timeout: float) -> bool:
+        """After ``pause``: wait until the robot actually holds (its control step under way has
+        finished, or the run waits between steps); False if it did not within ``timeout`` s."""
+        return self._holding.wait(timeout) and self.paused
 
     def resume(self) -> None:
         self._running.set()
@@ -107,8 +120,8 @@ class RunControl:
 
     def checkpoint(self) -> None:
         """Between steps: wait while paused; raise ``StoppedError`` once stopped."""
-        while not self._running.wait(0.02):
-            pass
+        if not self._running.is_set():
+            self._wait_running(0.02)
         if self._stop.is_set():
             raise StoppedError(self.emergency)
 
