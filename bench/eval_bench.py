@@ -1,8 +1,8 @@
 """Task-suite benchmark: the whole `llmhrc eval` on this machine, timed.
 
-`python bench/eval_bench.py [--trials 23] [--workers 2] [--mode skills] [--out bench/results/eval.json]`.
-Runs what `llmhrc eval --mode M --trials N --workers W` runs (skills mode by default, as
-`bench/results/eval.json` was measured; `llmhrc eval` itself defaults to goal mode): the paper's
+`python bench/eval_bench.py [--trials 23] [--workers 2] [--mode goal] [--out bench/results/eval.json]`.
+Runs what `llmhrc eval --mode M --trials N --workers W` runs (goal mode by default, as
+`llmhrc eval`): the paper's
 seven tasks × N seeds, plus Table II's basic-library trials (teaching, one embedded llama-server,
 YOLO perception), and writes the wall time, the rates of both tables and the per-trial times
 per task. The acceptance target is the paper's 161 trials (N = 23) in ≤ 25 min on 2 cores; with
@@ -24,6 +24,7 @@ from llmhrc.evaluation.paper import PAPER_TABLE_I_TOTAL, row_label
 from llmhrc.evaluation.report import write_report
 from llmhrc.evaluation.runner import EvalConfig, evaluate
 from llmhrc.evaluation.trials import TrialSettings
+from llmhrc.planner.defaults import DEFAULT_MODE
 
 TARGET_S = 25 * 60.0
 FULL_TRIALS = 23
@@ -61,7 +62,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--detector", default="yolo")
     ap.add_argument("--threads", type=int, default=1, help="llama-server threads")
-    ap.add_argument("--mode", default="skills", help="the planner's mode, as `llmhrc eval --mode` (eval.json: skills)")
+    ap.add_argument("--mode", default=DEFAULT_MODE, help="the planner's mode, as `llmhrc eval --mode`")
     ap.add_argument("--out", type=Path, default=Path("bench/results/eval.json"))
     ap.add_argument("--report", type=Path, default=Path("out/eval_bench"), help="folder for report.md etc.")
     args = ap.parse_args()

@@ -12,9 +12,11 @@ from llmhrc.evaluation.corpus import HELDOUT_SEEDS, TRAIN_SEEDS, generate, templ
 from llmhrc.evaluation.planning import load_commands
 from llmhrc.evaluation.refusals import mixed
 from llmhrc.planner.ambiguity import mentioned
+from llmhrc.planner.confirm import unasked_power, unheeded_places, unsaid_objects
 from llmhrc.planner.examples import ExampleBank, parse_skill_call, shipped_examples
 from llmhrc.planner.feasibility import check
 from llmhrc.planner.schema import plan_from_json
+from llmhrc.planner.understanding import Understood
 from llmhrc.robot.sim.tasks import instance
 from llmhrc.skills import library_with
 from llmhrc.skills.learned import load_skill_declarations
@@ -144,3 +146,23 @@ def test_a_malformed_example_file_names_its_bad_line(tmp_path):
         ExampleBank.from_file(bad, "trigram")
     with pytest.raises(FileNotFoundError, match="llmhrc planner corpus"):
         ExampleBank.from_file(tmp_path / "missing.jsonl")
+
+
+def test_no_reference_goal_puts_things_or_heat_where_its_command_does_not_say():
+    # the confirmation's unsaid_objects and unasked_power rules must not doubt what the corpus means
+    rows = _rows(shipped_examples()) + _rows(shipped_heldout())
+    doubted = [
+        r["command"]
+        for r in rows
+        if r.get("goal") and not r.get("refusal")
+        and _doubted(r["resolved"], Understood(tuple(parse_goal(s) for s in r["stages"] or [r["goal"]])))
+    ]  # fmt: skip
+    assert len(rows) > 2000 and doubted == []
+
+
+def _doubted(command, understood):
+    return (
+        unsaid_objects(command, understood)
+        or unasked_power(command, understood)
+        or (unheeded_places(command, understood))
+    )

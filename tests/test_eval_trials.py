@@ -16,6 +16,7 @@ from llmhrc.core import Failure, MotionCall, Plan, Scene, SceneObject, SubTask
 from llmhrc.core.goals import Predicate
 from llmhrc.evaluation.trials import (
     HARNESS_FAILURES,
+    LLMEndpoint,
     TrialFailure,
     TrialRecord,
     TrialSettings,
@@ -196,3 +197,32 @@ def test_an_evaluation_teaches_runs_in_a_worker_and_writes_its_report(shared, tm
     assert result.records[0].hrc and result.library is not None and result.library.is_file()
     paths = write_report(result.records, tmp_path, result.meta)
     assert "Open cabinet (HRC)" in paths["report"].read_text()
+
+
+def test_a_robot_that_cannot_be_reached_is_an_error_record_that_says_so():
+    def dead(task, seed, start):
+        raise ConnectionError("no joint states from /hsrb/joint_states within 5 s")
+
+    settings = TrialSettings(llm=LLMEndpoint("http://127.0.0.1:9/v1", "none"), detector="truth")
+    r = run_trial(TrialSpec("open_microwave", 1, settings=settings), connect=dead)
+    assert r.failure == "error" and "no joint states" in r.detail and not r.executable
+
+
+@pytest.mark.slow
+def test_a_trial_runs_on_the_robot_its_connect_gives_and_closes_it(shared):
+    from llmhrc.runtime.setup import sim_task
+
+    calls, closed = [], []
+
+    def connect(task, seed, start):
+        calls.append((task, seed, start))
+        robot, world = sim_task(task, seed, start)
+        close = robot.close
+        robot.close = lambda: (closed.append(True), close())
+        return robot, world
+
+    spec = TrialSpec("open_microwave", 2, settings=replace(shared, detector="segmentation"))
+    r = run_trial(spec, connect=connect)
+    check_consistent(r)
+    assert calls == [("open_microwave", 2, ())] and r.goal == "door_open(microwave)"
+    assert closed == [True]  # the trial hands the robot back

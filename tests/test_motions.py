@@ -196,3 +196,25 @@ def test_an_object_in_a_bowl_or_box_is_grasped_over_the_rim_or_refused_with_the_
     assert grasp[2] >= TABLE_HEIGHT + CONTAINERS["storage_box"].height + RIM_CLEARANCE - 1e-9  # over the wall
     beside = SceneObject("bottle1", "bottle", (1.1, 0.9, TABLE_HEIGHT + 0.11), (0.064, 0.064, 0.22))
     assert resolve("bottle1", Scene((box, beside)), held=None, workspace_yaw=0.0).pose.p[2] == beside.position[2]
+
+
+@pytest.mark.parametrize(
+    ("task", "seed", "start"),
+    [
+        ("warm_up_apple", 32, ["inside(apple, microwave)", "door_open(microwave)"]),  # on the cavity floor
+        ("put_stack", 62, ["on(apple, plate)"]),  # on a plate at the back of the table
+    ],
+)
+def test_an_object_far_across_the_table_and_low_is_taken_without_the_arm_resting_on_the_table(task, seed, start):
+    from llmhrc.core.goals import parse_goal
+    from llmhrc.runtime.setup import sim_task
+
+    robot, _world = sim_task(task, seed, parse_goal(start))
+    with robot:
+        scene = true_scene(robot.world)
+        res = robot.move_to_position("apple", scene)
+        assert res.ok, res.detail
+        assert robot.world.robot_contacts() == []  # level, the upper arm lay on the table's front edge
+        assert np.linalg.norm(robot.end_effector_pose().p - scene.get("apple").p) < 0.02
+        assert robot.gripper_control("close_low").ok and robot.go_home().ok
+        assert robot.held is not None and robot.held.name == "apple"

@@ -161,3 +161,23 @@ def test_follow_starts_where_the_hand_is():
         traj = PoseTrajectory(np.array([0.0, 1.0]), np.array([away.p, away.p]), np.tile(away.quaternion, (2, 1)))
         res = robot.follow(traj)
     assert not res.ok and "starts 200 mm from the hand" in res.detail
+
+
+class _Arm:
+    """A robot with the protocol's motions but no way to put its scene back (a real arm)."""
+
+    time = 0.0
+
+    def close(self):
+        pass
+
+
+def test_a_robot_that_cannot_put_the_scene_back_is_refused_teaching_and_nothing_is_saved(tmp_path):
+    from llmhrc.runtime.setup import SimTaskWorld
+
+    with DMPLibrary.open(tmp_path / "lib.sqlite") as lib, SimHSR(TASKS["open_oven"].scene_spec(0)) as sim:
+        with pytest.raises(DemonstrationError, match="lacks Snapshots"):
+            teach("open_oven", TAUGHT_AT, lib, robot=_Arm(), world=SimTaskWorld(sim, None))
+        with pytest.raises(ValueError, match="both a robot and its task world"):
+            teach("open_oven", TAUGHT_AT, lib, robot=sim)
+        assert lib.names() == []

@@ -12,10 +12,22 @@ from llmhrc.core.goals import final_goal, goal_words, parse_goal, parse_stages, 
 from llmhrc.planner.ambiguity import Clarification
 from llmhrc.planner.backends import RecordedServer, Reply
 from llmhrc.planner.code import PlanParseError
-from llmhrc.planner.confirm import CONFIRM, SIMILARITY_MIN, YES, gist, similarity, unknown_actions, unknown_nouns
+from llmhrc.planner.confirm import (
+    CONFIRM,
+    SIMILARITY_MIN,
+    YES,
+    gist,
+    similarity,
+    unasked_power,
+    unheeded_places,
+    unknown_actions,
+    unknown_nouns,
+    unsaid_objects,
+)
 from llmhrc.planner.defaults import make_planner
 from llmhrc.planner.planner import PlanResult
 from llmhrc.planner.understanding import Refusal, Understood, facts, read_understanding, understanding_schema
+from llmhrc.planner.validate import PlanRejectedError
 from llmhrc.robot.sim.tasks import instance
 
 
@@ -157,7 +169,6 @@ def test_stages_read_in_words_and_the_end_state_keeps_what_no_later_stage_replac
 def test_a_remote_models_own_plan_is_checked_against_the_goal_it_states(kitchen):
     from llmhrc.core import Plan
     from llmhrc.planner.schema import plan_to_json
-    from llmhrc.planner.validate import PlanRejectedError
     from llmhrc.skills.templates import SkillCall, expand
 
     put = plan_to_json(Plan(expand([SkillCall("put", ("apple", "microwave"))], (), kitchen.scene).subtasks))
@@ -220,3 +231,63 @@ def test_a_refusal_gets_a_second_look_with_solved_examples_and_a_plan_needs_none
         planner = Planner(srv.backend(), mode="goal", second_look=lambda command: shown)
         out = planner.plan("slice the apple in half", kitchen.scene, ())
         assert isinstance(out, Refusal) and out.about == "slice" and len(srv.requests) == 3  # the first stands
+
+
+def test_a_goal_that_puts_things_where_the_command_does_not_say_is_asked_about(kitchen):
+    scene = kitchen.scene
+    plate = Understood((parse_goal("on(apple, plate)"),))
+    assert unsaid_objects("place the apple on the table", plate) == ["plate"]
+    assert unsaid_objects("put the fruit on the dish", plate) == []
+    warm = Understood((parse_goal("inside(apple, microwave) & door_closed(microwave) & powered(microwave)"),))
+    assert unsaid_objects("warm up the apple", warm) == []  # "warm" says where
+    assert unsaid_objects("cook the apple", warm) == ["microwave"]  # cooking is the oven's
+    beside = Understood((parse_goal("beside(cup3, cup1)"),))
+    assert unsaid_objects("set down cup3", beside) == ["cup1"]
+    assert unsaid_objects("put cup3 next to cup1", beside) == []
+    on_cup = Understood((parse_goal("stacked(cup1, cup3)"),))
+    assert unsaid_objects("place cup1 on the table", on_cup) == ["cup3"]  # "the table" is not everything on it
+    boxed = Understood((parse_goal("inside(cup1, storage_box) & inside(bottle, storage_box)"),))
+    assert unsaid_objects("clean the table", boxed) == []
+    stack = Understood((parse_goal("stacked(cup1, cup2)"),))
+    assert unsaid_objects("stack the cups", stack) == [] and unsaid_objects("put one cup on the other", stack) == []
+    with RecordedServer([Reply(_goal(["on(apple, plate)"]))]) as srv:
+        out = make_planner(srv.backend(), mode="goal", shots=0, second_look=False).plan(
+            "place the apple on the table", scene, (), kitchen.open_doors
+        )
+    assert isinstance(out, Clarification) and out.cls == CONFIRM
+    assert "does not name the plate" in out.question
+
+
+def test_no_valid_goal_for_an_action_no_skill_does_is_a_refusal_that_names_the_action(kitchen):
+    bad = Reply(_goal(["inside(apple, microwave)", "holding(apple)"]))  # cannot both hold, twice
+    with RecordedServer([bad, bad]) as srv:
+        out = make_planner(srv.backend(), mode="goal", shots=0, second_look=False).plan(
+            "slice the apple in half", kitchen.scene, (), kitchen.open_doors
+        )
+    assert isinstance(out, Refusal) and out.kind == "no_skill" and "'slice'" in out.message()
+    with RecordedServer([bad, bad]) as srv, pytest.raises(PlanRejectedError):
+        make_planner(srv.backend(), mode="goal", shots=0, second_look=False).plan(
+            "put the apple in the microwave", kitchen.scene, (), kitchen.open_doors
+        )
+
+
+def test_heat_asked_for_and_nothing_switched_on_or_the_reverse_is_asked_about():
+    warm = Understood((parse_goal("inside(apple, microwave) & door_closed(microwave) & powered(microwave)"),))
+    inside = Understood((parse_goal("inside(apple, microwave)"),))
+    assert unasked_power("heat the apple up in the microwave", inside) == (
+        "the command asks to heat, but the goal switches nothing on"
+    )
+    assert unasked_power("put the apple in the microwave", warm) == (
+        "the goal switches the microwave on, which the command does not ask for"
+    )
+    assert unasked_power("warm up the apple", warm) is None
+    assert unasked_power("microwave the apple", warm) is None
+    assert unasked_power("put the apple in the microwave, close it and turn it on", warm) is None
+    assert unasked_power("put the apple in the microwave", inside) is None
+
+
+def test_a_destination_the_goal_leaves_out_is_asked_about():
+    down = Understood((parse_goal("on_table(cup2)"),))
+    assert unheeded_places("drop cup2 into bowl", down) == ["bowl"]
+    assert unheeded_places("remove cup2 from inside the storage_box", down) == []  # a source, not a destination
+    assert unheeded_places("put cup2 on the plate", Understood((parse_goal("on(cup2, plate)"),))) == []

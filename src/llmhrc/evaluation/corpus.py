@@ -102,7 +102,7 @@ PHRASES: dict[str, tuple[str, ...]] = {
     ),
     "take_out": (
         "take the {o} out of the {s}", "remove the {o} from the {s}", "get the {o} out of the {s}",
-        "take the {o} out", "pull the {o} out of the {s}", "fetch the {o} from the {s}",
+        "take the {o} out", "pull the {o} out of the {s}", "move the {o} from the {s} to the table",
         "take the {o} out of the {s} and put it on the table", "get the {o} back out of the {s}",
         "empty the {o} out of the {s}",
         "take out the {o} from the {s}", "lift the {o} out of the {s}", "remove the {o} from inside the {s}",

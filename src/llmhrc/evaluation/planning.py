@@ -8,7 +8,8 @@ scene (``inside(apple, microwave)``); ``"refuse": true`` (or a corpus row's ``"r
 marks a command that must be refused or asked about. The paper's metrics: executable =
 the plan parses and validates; feasible = it reaches the goal in the symbolic kitchen. For
 an ``"ask"`` command both mean "it asked"; for one to refuse, "it refused or asked". Goal
-accuracy: the understood goal's end state is the reference's (goal mode).
+accuracy: the understood goal's end state is the reference's (goal mode), over every command
+that has a reference: a refusal or a question there counts as a wrong goal.
 """
 
 from __future__ import annotations
@@ -202,7 +203,8 @@ def summarise(results: list[CaseResult], **meta: Any) -> dict[str, Any]:
         }
     in_domain = [r for r in results if not r.should_refuse and r.goal != "ask"]
     to_refuse = [r for r in results if r.should_refuse]
-    judged = [r for r in in_domain if r.goal_correct is not None or r.refused]
+    # goal mode: every in-domain command is judged, a refusal or a question counting as a wrong goal
+    judged = in_domain if any(r.goal_correct is not None for r in in_domain) else []
     return {
         **meta,
         "n": len(results),
@@ -210,8 +212,10 @@ def summarise(results: list[CaseResult], **meta: Any) -> dict[str, Any]:
         "feasibility": sum(r.feasible for r in results) / n,
         "goal_accuracy": sum(bool(r.goal_correct) for r in judged) / len(judged) if judged else None,
         "wrongly_refused": sum(r.refused for r in in_domain) / len(in_domain) if in_domain else None,
+        "asked_where_planned": sum(r.asked for r in in_domain) / len(in_domain) if in_domain else None,
         "refused_or_asked": sum(r.refused or r.asked for r in to_refuse) / len(to_refuse) if to_refuse else None,
-        "planned_where_refusal_expected": sum(not (r.refused or r.asked) for r in to_refuse),
+        "planned_where_refusal_expected": sum(bool(r.code) for r in to_refuse if not (r.refused or r.asked)),
+        "rejected_where_refusal_expected": sum(not r.code for r in to_refuse if not (r.refused or r.asked)),
         "latency_median_s": statistics.median(lat),
         "latency_p90_s": p90,
         "per_task": per_task,

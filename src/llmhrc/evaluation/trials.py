@@ -1,6 +1,7 @@
 """One trial of the paper's task suite: command → perception → plan → feasibility → execution → goal.
 
-``run_trial(spec)`` runs one randomised scene of one task in a fresh simulator and returns a
+``run_trial(spec)`` runs one randomised scene of one task on a fresh robot (the simulator unless
+another ``connect`` is given) and returns a
 ``TrialRecord`` with the paper's three metrics and, when the trial did not succeed, one failure
 category (``TrialFailure``). It never raises: an unexpected error is a record too.
 
@@ -26,11 +27,12 @@ from __future__ import annotations
 import os
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from enum import StrEnum
 from functools import cache
 from itertools import count
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +40,14 @@ from llmhrc.core import Failure, Plan, Scene, UnknownObjectError
 from llmhrc.core.catalog import Kind, kind_of_label
 from llmhrc.core.goals import Goal, Predicate, format_goal
 from llmhrc.core.scene import TargetName
+from llmhrc.planner.defaults import DEFAULT_MODE
+
+if TYPE_CHECKING:
+    from llmhrc.robot.base import Robot
+    from llmhrc.runtime.setup import TaskWorld
+
+# (task, seed, facts to set up first) → a robot in that scene, and its task world; the caller closes the robot
+Connect = Callable[[str, int, Goal], "tuple[Robot, TaskWorld]"]
 
 MATCH_RADIUS = 0.15  # metres: a perceived free object this close to a true one of its class is that object
 FIXED_KINDS = (Kind.APPLIANCE, Kind.HANDLE, Kind.KNOB)  # one of each per kitchen: matched by name
@@ -114,7 +124,7 @@ class TrialSettings:
     library: str | None = None
     detector: str = "yolo"
     weights: str | None = None
-    mode: str = "skills"
+    mode: str = DEFAULT_MODE
     shots: int | None = None
     examples: str | None = None
     similarity: str = "minilm"
@@ -384,12 +394,17 @@ def _perceiver(settings: TrialSettings) -> Any:
 # ---------------------------------------------------------------------------------------------- the trial
 
 
-def run_trial(spec: TrialSpec) -> TrialRecord:
-    """Run one trial (see the module docstring); never raises."""
+def run_trial(spec: TrialSpec, connect: Connect | None = None) -> TrialRecord:
+    """Run one trial (see the module docstring); never raises.
+
+    ``connect(task, seed, start)`` gives the robot and its task world (default: the simulator,
+    ``runtime.setup.sim_task``); the trial drives them only through the ``Robot`` protocol, the
+    abilities of ``robot.abilities`` and the ``TaskWorld``, and closes the robot at the end.
+    """
     t0 = time.perf_counter()
     rec = TrialRecord(spec.label or spec.task, spec.seed, spec.hrc, spec.settings.detector, worker=os.getpid())
     try:
-        _run(spec, rec)
+        _run(spec, rec, connect)
     except Exception as e:
         tb = traceback.format_exc(limit=6).strip().splitlines()
         rec.failure = TrialFailure.ERROR.value
@@ -398,17 +413,17 @@ def run_trial(spec: TrialSpec) -> TrialRecord:
     return rec
 
 
-def _run(spec: TrialSpec, rec: TrialRecord) -> None:
+def _run(spec: TrialSpec, rec: TrialRecord, connect: Connect | None) -> None:
     from llmhrc.core.goals import parse_goal
     from llmhrc.planner.ambiguity import Clarification
     from llmhrc.planner.feasibility import check
     from llmhrc.planner.understanding import Refusal
     from llmhrc.planner.validate import PlanRejectedError
-    from llmhrc.robot.sim.robot import SimConfig, SimHSR
-    from llmhrc.robot.sim.tasks import TASKS, appliance_facts, goal_holds, set_start, shut_in_facts
-    from llmhrc.robot.sim.truth import true_scene
+    from llmhrc.robot.abilities import Settles
+    from llmhrc.robot.sim.tasks import TASKS
     from llmhrc.runtime.executor import Executor
     from llmhrc.runtime.perceive import recall_hidden
+    from llmhrc.runtime.setup import sim_task
 
     if spec.task not in TASKS:
         raise KeyError(f"unknown task {spec.task!r}; tasks: {', '.join(TASKS)}")
@@ -418,22 +433,24 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
     planner = _planner(settings, spec.hrc)
     perceiver = _perceiver(settings)
     command = spec.command or task.command
-    with SimHSR(task.scene_spec(spec.seed), SimConfig()) as robot:
-        set_start(robot.world, parse_goal(list(spec.start)))
-        facts = (*appliance_facts(robot.world), *shut_in_facts(robot.world))
+    robot, world = (connect or sim_task)(spec.task, spec.seed, parse_goal(list(spec.start)))
+    try:
+        facts = world.facts()
         t = time.perf_counter()
         scene = recall_hidden(perceiver, perceiver.scene(robot), facts)
         rec.perceive_s = round(time.perf_counter() - t, 3)
-        truth = true_scene(robot.world)
+        truth = world.known_scene()
         match = match_labels(scene, truth)
         known, to_world = relabel_truth(truth, match, scene)
         to_label = {v: k for k, v in to_world.items()}
-        goal = translate_goal(parse_goal(list(spec.goal)), to_label) if spec.goal else task.goal(known)
+        goal = (
+            translate_goal(parse_goal(list(spec.goal)), to_label) if spec.goal else world.task_goal(task.command, known)
+        )
         rec.goal = format_goal(goal)
         missed = [n for n in needed_objects(goal, known) if n not in scene]
         rec.missed = ", ".join(missed)
         rec.phantoms = ", ".join(match.phantoms)
-        open_doors = task.open_doors()
+        open_doors = world.open_doors()
 
         # plan: executability
         t = time.perf_counter()
@@ -470,12 +487,13 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
         # execution and success
         t = time.perf_counter()
         outcome = Executor(robot, perceiver, skills=skills).run(plan)
-        robot.settle(settings.settle_s)
+        if isinstance(robot, Settles):
+            robot.settle(settings.settle_s)
         rec.execute_s = round(time.perf_counter() - t, 3)
         rec.sim_s = round(robot.time, 2)
         rec.status = outcome.status
         rec.removals = len(outcome.removals)
-        ok, why = goal_holds(robot.world, translate_goal(goal, to_world))
+        ok, why = world.goal_holds(translate_goal(goal, to_world))
         rec.success = ok
         failed_call = ""
         if outcome.failed_at is not None:
@@ -494,6 +512,8 @@ def _run(spec: TrialSpec, rec: TrialRecord) -> None:
             _fail(rec, motion_failure(outcome.failure, failed_call), outcome.detail or outcome.status)
         else:
             _fail(rec, TrialFailure.GOAL_NOT_REACHED, why)
+    finally:
+        robot.close()
 
 
 def _fail_plan(rec: TrialRecord, missed: list[str], why: str) -> None:

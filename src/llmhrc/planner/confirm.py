@@ -1,11 +1,15 @@
 """When unsure, ask: an understood goal that reads far from the command is put to the person first.
 
-Four signs that the translation is not what was meant: a clause opens with a verb no skill of
-this robot does ("break the cup"), the command names a thing this kitchen does not hold ("the
-dishwasher"), the goal is about nothing the command names (by label, class noun or synonym; "the
-table" and "everything" name what stands on it), or its sentence is far from the command's in the
-MiniLM space. The threshold is measured on the corpus's held-out split (``bench/planner_goal_bench.py``): below it lie
-≤ 2% of the in-domain commands.
+Signs that the translation is not what was meant, in the order they are checked: a clause opens
+with a verb no skill of this robot does ("break the cup"); the command names a thing this kitchen
+does not hold ("the dishwasher"); the goal is about nothing the command names (by label, class
+noun or synonym; "everything" and "clean the table" name what stands on it); the goal names a
+thing the command does not, or a place it neither names nor implies (``unsaid_objects``); it
+leaves out a destination the command gives (``unheeded_places``); heat is asked for and nothing
+switched on, or the reverse (``unasked_power``); or its sentence is far from the command's in the
+MiniLM space. The threshold is measured on the corpus's held-out split (``bench/planner_goal_bench.py``):
+below it lie ≤ 2% of the in-domain commands. No rule doubts a reference goal of the corpus
+(``tests/test_corpus.py``).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from llmhrc.core import Scene
-from llmhrc.core.catalog import NOUNS, Kind, kind_of_label
+from llmhrc.core.catalog import NOUNS, Kind, kind_of, kind_of_label
 from llmhrc.core.goals import Predicate
 from llmhrc.core.scene import class_of_label
 from llmhrc.planner.ambiguity import Clarification
@@ -26,7 +30,9 @@ from llmhrc.skills.templates import clean_targets
 SIMILARITY_MIN = 0.20  # cosine of command and goal sentence; see the module docstring
 CONFIRM = "confirm"  # the Clarification's cls of a confirmation question
 YES, NO = "yes", "no"
-TABLE_WORDS = ("table", "everything", "all")
+# a command that speaks of everything on the table names each thing on it ("clean the table"; not
+# "put cup1 on the table")
+WHOLE_TABLE = re.compile(r"\b(?:everything|all)\b|\b(?:clean|clear|tidy|empty)\b.*\btable\b")
 DETERMINERS = ("the", "a", "an", "my", "your", "some", "this", "that", "these", "those")
 # "after that give me cup2": a demonstrative after these words stands for a clause, not a noun's determiner
 NOT_BEFORE_DEMONSTRATIVE = frozenset(["after", "before", "do", "like", "of", "with", "than"])
@@ -129,6 +135,15 @@ CLAUSE_OPENERS = ("please ", "first ", "then ", "now ", "and ", "also ", "afterw
                   "after that", "can you ", "could you ", "would you ", "will you ", "i want you to ",
                   "i need you to ", "i'd like you to ", "i want ", "i need ", "i'd like ")  # fmt: skip
 CLAUSES = re.compile(r"[,;.!?]| and then | then | and afterwards | after that ")
+# a destination a command may leave unsaid, and the words that imply it ("warm up the apple": the microwave)
+IMPLIED_PLACES: dict[str, tuple[str, ...]] = {
+    "microwave": ("warm", "heat", "reheat", "microwave", "hot"),
+    "oven": ("roast", "bake", "cook", "toast"),
+    "storage_box": ("clean", "clear", "tidy"),
+}
+# words that ask for heat, and so for an appliance switched on ("microwave" only as a verb)
+HEAT_WORDS = re.compile(r"\b(?:warm|heat|reheat|hot|roast|bake|cook|toast)|\bmicrowave\s+(?:the|it|this|that|my)\b")
+POWER_WORDS = re.compile(r"\b(?:turn|switch|power|start|run)")
 # words that may follow a determiner in a command this kitchen can take: parts, places, adjectives
 KNOWN_WORDS = frozenset(
     [
@@ -172,10 +187,10 @@ KNOWN_WORDS = frozenset(
 )
 
 
-def named(command: str, understood: Understood, scene: Scene) -> set[str]:
+def named(command: str, understood: Understood) -> set[str]:
     """The goal's objects the command names."""
     text = command.lower()
-    table = any(re.search(rf"\b{w}\b", text) for w in TABLE_WORDS)
+    table = WHOLE_TABLE.search(text) is not None
     out: set[str] = set()
     for name in {a for st in understood.stages for p in st for a in p.args}:
         words = [name, name.replace("_", " "), *NOUNS.get(class_of_label(name), ())]
@@ -183,6 +198,63 @@ def named(command: str, understood: Understood, scene: Scene) -> set[str]:
         if said or (table and kind_of_label(name) == Kind.GRASPABLE):
             out.add(name)
     return out
+
+
+def unsaid_objects(command: str, understood: Understood) -> list[str]:
+    """The goal's objects the command does not name: a thing it does not name (unless it speaks of
+    the whole table), or a container or appliance it neither names nor implies (``IMPLIED_PLACES``):
+    "place the apple on the table" understood as the apple on the plate, "set down cup3" as cup3
+    beside cup1."""
+    text = command.lower()
+    said = named(command, understood)
+    out = []
+    for name in dict.fromkeys(a for st in understood.stages for p in st for a in p.args):
+        kind = kind_of_label(name)
+        if kind is Kind.GRASPABLE and name not in said:
+            out.append(name)
+        elif kind in (Kind.CONTAINER, Kind.APPLIANCE):
+            cls = class_of_label(name)
+            words = [name, name.replace("_", " "), *NOUNS.get(cls, ()), *IMPLIED_PLACES.get(cls, ())]
+            if not any(re.search(rf"\b{re.escape(w)}", text) for w in words):
+                out.append(name)
+    return out
+
+
+def _place_words() -> dict[str, str]:
+    """Each word (and label) of a container or appliance → its class."""
+    out = {c: c for c in NOUNS if kind_of(c) in (Kind.CONTAINER, Kind.APPLIANCE)}
+    out |= {w: c for c in list(out) for w in NOUNS[c]}
+    return out
+
+
+PLACE_WORDS = _place_words()
+# a destination the command gives: "into the bowl", "on the plate", "in the microwave" (not "from inside the box")
+DESTINATION = re.compile(
+    r"\b(?<!from )(?:into|in|onto|on|inside)\s+(?:the\s+|a\s+)?("
+    + "|".join(re.escape(w) for w in sorted(PLACE_WORDS, key=len, reverse=True))
+    + r")\b"
+)
+
+
+def unheeded_places(command: str, understood: Understood) -> list[str]:
+    """The containers and appliances the command puts things into or onto that the goal leaves
+    out ("drop cup2 into the bowl" understood as cup2 on the table)."""
+    in_goal = {class_of_label(a) for st in understood.stages for p in st for a in p.args}
+    out = [PLACE_WORDS[m.group(1)] for m in DESTINATION.finditer(command.lower())]
+    return list(dict.fromkeys(c for c in out if c not in in_goal))
+
+
+def unasked_power(command: str, understood: Understood) -> str | None:
+    """Why the goal's appliances being on or not is not what the command asks: it asks for heat
+    and nothing is switched on, or something is switched on that it does not ask for."""
+    text = command.lower()
+    on = [p.args[0] for st in understood.stages for p in st if p.name == "powered"]
+    heat = HEAT_WORDS.search(text)
+    if heat and not on:
+        return f"the command asks to {heat.group(0).split()[0]}, but the goal switches nothing on"
+    if on and not heat and not POWER_WORDS.search(text):
+        return f"the goal switches the {on[0]} on, which the command does not ask for"
+    return None
 
 
 def similarity(command: str, sentence: str) -> float:
@@ -247,8 +319,18 @@ def doubt(
     strange = unknown_nouns(command, scene)
     if strange:
         return f"the command names {', '.join(strange)}, which I do not see here"
-    if not named(command, understood, scene):
+    if not named(command, understood):
         return "the command names none of the objects of this goal"
+    unsaid = unsaid_objects(command, understood)
+    if unsaid:
+        return f"the command does not name the {', '.join(n.replace('_', ' ') for n in unsaid)}"
+    left_out = unheeded_places(command, understood)
+    if left_out:
+        where = ", ".join(c.replace("_", " ") for c in left_out)
+        return f"the command puts something in or on the {where}, which the goal leaves out"
+    power = unasked_power(command, understood)
+    if power is not None:
+        return power
     sim = similarity(command, gist(understood, scene))
     if sim < threshold:
         return f"the goal reads far from the command (similarity {sim:.2f} < {threshold:.2f})"

@@ -15,6 +15,7 @@ import re
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from llmhrc.core import MotionCall, Plan, Scene, SubTask, UnknownObjectError
 from llmhrc.core.catalog import object_classes
@@ -22,9 +23,10 @@ from llmhrc.core.goals import Goal, Predicate
 from llmhrc.core.jsonsafe import loads
 from llmhrc.core.text import command_text
 from llmhrc.planner.ambiguity import Clarification, missing_objects, resolve_references
-from llmhrc.planner.backends.base import LLMBackend, Message
+from llmhrc.planner.backends.base import Completion, LLMBackend, Message
+from llmhrc.planner.clauses import split_clauses
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
-from llmhrc.planner.confirm import CONFIRM, confirmation, doubt
+from llmhrc.planner.confirm import CONFIRM, confirmation, doubt, unknown_actions
 from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
@@ -44,6 +46,7 @@ from llmhrc.skills import LearnedSkill, library_with
 from llmhrc.skills.naming import match_skill, skill_key
 from llmhrc.skills.templates import SkillCall, by_name_only, expand
 
+T = TypeVar("T")
 MAX_ANSWER_CHARS = 4000  # of a rejected answer, shown back to the model
 MODES = ("goal", "skills", "motions")
 
@@ -208,7 +211,8 @@ class Planner:
             UnknownObjectError: the command names an object class the scene does not hold (not in goal mode:
                 there it is a ``no_object`` refusal).
             CommandError: the command is empty, too long or not plain text.
-            PlanRejectedError: the answer is invalid after the repair round.
+            PlanRejectedError: the answer is invalid after the repair round (in goal mode, unless the
+                command asks for an action no skill does: then that is a ``no_skill`` refusal).
             LLMError: the model could not be asked.
         """
         command = command_text(command)
@@ -224,44 +228,76 @@ class Planner:
             return question
         t0 = time.perf_counter()
         if self.mode == "goal":
-            out = self._plan_goal(resolved, scene, open_doors, facts, understood, t0)
+            try:
+                out = self._plan_goal(resolved, scene, open_doors, facts, understood, t0)
+            except PlanRejectedError:
+                taught = [skill_key(t.name)[0] for t in self.learned]
+                actions = unknown_actions(resolved, scene, taught)
+                if not actions:
+                    raise
+                # no valid goal, and a verb none of the skills does: that verb is the reason
+                return Refusal("no_skill", actions[0], command, capabilities(scene, self.learned))
             if understood is None and self.second_look is not None and _doubtful(out):
                 try:
                     return self._plan_goal(resolved, scene, open_doors, facts, None, t0, self.second_look)
                 except PlanRejectedError:
                     return out  # no valid second answer: the first outcome stands
             return out
+
+        def read(c: Completion) -> tuple[tuple[Plan, Verdict, list[str], Understood | None] | None, list[str]]:
+            plan, problems, notes = self.read_answer(c.text, c.finish_reason, resolved, scene)
+            if plan is None or problems:
+                return None, problems
+            stated = self._stated_goal(c.text, scene, problems)
+            if problems:
+                return None, problems
+            plan = Plan(plan.subtasks, stated.goal if stated else tuple(goal))
+            verdict = check(plan, scene, open_doors=open_doors, learned=self.learned, facts=facts)
+            if stated is not None and not verdict.feasible:
+                return None, [f"the plan does not reach the goal it states: {verdict.reason}"]
+            return (plan, verdict, notes, stated), []
+
         messages = self.messages(resolved, scene)
-        schema = self.schema(scene)
+        got, answers, first_problems, attempt = self._ask(messages, self.schema(scene), read, repair_request)
+        plan, verdict, notes, stated = got
+        return PlanResult(
+            resolved,
+            plan,
+            verdict,
+            attempt,
+            time.perf_counter() - t0,
+            tuple(answers),
+            tuple(first_problems),
+            tuple(notes),
+            stated,
+        )
+
+    def _ask(
+        self,
+        messages: list[Message],
+        schema: dict,
+        read: Callable[[Completion], tuple[T | None, list[str]]],
+        repair: Callable[[list[str]], str],
+    ) -> tuple[T, list[str], list[str], int]:
+        """Ask the model, and once more with the problems ``read`` finds in its answer: (what ``read``
+        made of the answer, the answers, the first answer's problems, attempts).
+
+        Raises:
+            PlanRejectedError: the answer still has problems after the repair round.
+        """
         answers: list[str] = []
         first_problems: list[str] = []
         for attempt in (1, 2):
             c = self.backend.complete(messages, schema, self.token_budget())
             answers.append(c.text)
-            plan, problems, notes = self.read_answer(c.text, c.finish_reason, resolved, scene)
-            stated = self._stated_goal(c.text, scene, problems) if plan is not None and not problems else None
-            if plan is not None and not problems:
-                plan = Plan(plan.subtasks, stated.goal if stated else tuple(goal))
-                verdict = check(plan, scene, open_doors=open_doors, learned=self.learned, facts=facts)
-                if stated is not None and not verdict.feasible:
-                    problems = [f"the plan does not reach the goal it states: {verdict.reason}"]
-            if plan is not None and not problems:
-                return PlanResult(
-                    resolved,
-                    plan,
-                    verdict,
-                    attempt,
-                    time.perf_counter() - t0,
-                    tuple(answers),
-                    tuple(first_problems),
-                    tuple(notes),
-                    stated,
-                )
+            got, problems = read(c)
+            if got is not None and not problems:
+                return got, answers, first_problems, attempt
             if attempt == 1:
                 first_problems = problems
             if attempt == 2 or not self.repair:
                 raise PlanRejectedError(problems, c.text)
-            messages = with_repair(messages, c.text, repair_request(problems))
+            messages = with_repair(messages, c.text, repair(problems))
         raise AssertionError("unreachable")
 
     def _stated_goal(self, text: str, scene: Scene, problems: list[str]) -> Understood | None:
@@ -296,24 +332,7 @@ class Planner:
         first_problems: list[str] = []
         attempts = 0
         if understood is None:
-            messages = self.messages(command, scene, examples)
-            schema = self.schema(scene)
-            for attempt in (1, 2):
-                attempts = attempt
-                c = self.backend.complete(messages, schema, self.token_budget())
-                answers.append(c.text)
-                try:
-                    if c.finish_reason == "length":
-                        raise PlanParseError(f"the answer was cut off at {self.token_budget()} tokens: be shorter")
-                    understood_or = read_understanding(loads(c.text, what="the answer"), scene, command)
-                    break
-                except (PlanParseError, ValueError) as e:
-                    problems = [str(e)]
-                if attempt == 1:
-                    first_problems = problems
-                if attempt == 2 or not self.repair:
-                    raise PlanRejectedError(problems, c.text)
-                messages = with_repair(messages, c.text, understanding_repair(problems))
+            understood_or, answers, first_problems, attempts = self._understand(command, scene, examples)
             if isinstance(understood_or, Refusal):
                 return Refusal(understood_or.kind, understood_or.about, command, capabilities(scene, self.learned))
             understood = understood_or
@@ -346,6 +365,47 @@ class Planner:
             found.teach,
             found.seconds,
         )
+
+    def _understand(
+        self, command: str, scene: Scene, examples: Callable[[str], list[tuple[str, str]]] | None
+    ) -> tuple[Understood | Refusal, list[str], list[str], int]:
+        """The command's goal, each of its steps translated by itself (``planner.clauses``) where it
+        has several that stand alone; the whole command where a step is refused or the stages are too many."""
+        steps = split_clauses(command)
+        if len(steps) > 1:
+            answers: list[str] = []
+            stages: list[Goal] = []
+            attempts = 1
+            try:
+                for step in steps:
+                    got, said, _, tries = self._translate(step, scene, examples)
+                    answers += said
+                    attempts = max(attempts, tries)
+                    if isinstance(got, Refusal):
+                        break
+                    stages += got.stages
+                else:
+                    if len(stages) <= MAX_STAGES:
+                        return Understood(tuple(stages)), answers, [], attempts
+            except PlanRejectedError:
+                pass  # a step the model could not translate: the command as a whole may yet be
+        return self._translate(command, scene, examples)
+
+    def _translate(
+        self, command: str, scene: Scene, examples: Callable[[str], list[tuple[str, str]]] | None
+    ) -> tuple[Understood | Refusal, list[str], list[str], int]:
+        """One translation with one repair round: (the understanding, the answers, the first answer's
+        problems, attempts); ``PlanRejectedError`` when the repaired answer is still invalid."""
+
+        def read(c: Completion) -> tuple[Understood | Refusal | None, list[str]]:
+            try:
+                if c.finish_reason == "length":
+                    raise PlanParseError(f"the answer was cut off at {self.token_budget()} tokens: be shorter")
+                return read_understanding(loads(c.text, what="the answer"), scene, command), []
+            except (PlanParseError, ValueError) as e:
+                return None, [str(e)]
+
+        return self._ask(self.messages(command, scene, examples), self.schema(scene), read, understanding_repair)
 
     def read_answer(
         self, text: str, finish_reason: str, command: str, scene: Scene

@@ -52,7 +52,8 @@ class Target:
 
 
 def hand_rotation(approach: np.ndarray, fingers_vertical: bool = False) -> np.ndarray:
-    """Grasp-site rotation for a horizontal approach; fingers close horizontally by default."""
+    """Grasp-site rotation for an approach along ``approach`` (level, or pitched down); the fingers
+    close horizontally by default."""
     a = np.asarray(approach, dtype=float)
     a = a / np.linalg.norm(a)
     up = np.array([0.0, 0.0, 1.0])

@@ -13,10 +13,10 @@ from llmhrc.planner.feasibility import Verdict
 from llmhrc.planner.understanding import Refusal, Understood
 from llmhrc.runtime.events import Event, EventKind
 from llmhrc.runtime.perceive import ScanResult
-from llmhrc.runtime.states import State
+from llmhrc.runtime.states import State, StepState
 from llmhrc.runtime.teach import TeachProposal, teach_task_for
 
-StepStatus = dict[tuple[int, int], str]  # (sub-task, call) → running / ok / failed
+StepStatus = dict[tuple[int, int], StepState]  # (sub-task, call) → its state; pending when absent
 
 
 def track_step(status: StepStatus, ev: Event) -> None:
@@ -26,19 +26,19 @@ def track_step(status: StepStatus, ev: Event) -> None:
         return
     key = (int(d["subtask"]), int(d["call"]))
     if ev.kind is EventKind.STEP_STARTED:
-        status[key] = "running"
+        status[key] = StepState.RUNNING
     elif ev.kind is EventKind.STEP_SUCCEEDED:
-        status[key] = "ok"
+        status[key] = StepState.OK
     elif ev.kind is EventKind.STEP_FAILED:
-        status[key] = "failed"
+        status[key] = StepState.FAILED
 
 
 @dataclass(frozen=True)
 class CallView:
-    """One motion call of the plan: its code and ``pending``, ``running``, ``ok`` or ``failed``."""
+    """One motion call of the plan: its code and its state."""
 
     text: str
-    status: str
+    status: StepState
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ class SubTaskView:
     there, and whether a demonstration can teach it."""
 
     description: str
-    status: str
+    status: StepState  # failed or running where a call is, ok where all are, else pending
     calls: tuple[CallView, ...]
     infeasible: bool
     teachable: bool
@@ -69,9 +69,10 @@ def plan_view(plan: Plan, verdict: Verdict | None, status: StepStatus) -> PlanVi
     failed_at = verdict.failed_at if verdict else None
     subtasks = []
     for i, st in enumerate(plan.subtasks):
-        calls = tuple(CallView(str(c), status.get((i, j), "pending")) for j, c in enumerate(st.calls))
+        calls = tuple(CallView(str(c), status.get((i, j), StepState.PENDING)) for j, c in enumerate(st.calls))
         states = {c.status for c in calls}
-        overall = next((s for s in ("failed", "running") if s in states), "ok" if states == {"ok"} else "pending")
+        some = (s for s in (StepState.FAILED, StepState.RUNNING) if s in states)
+        overall = next(some, StepState.OK if states == {StepState.OK} else StepState.PENDING)
         subtasks.append(
             SubTaskView(
                 st.description,

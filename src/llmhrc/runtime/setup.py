@@ -16,7 +16,7 @@ from llmhrc.core.goals import Goal, Predicate
 from llmhrc.runtime.perceive import Perceiver, ScanPerceiver, TruthPerceiver
 
 if TYPE_CHECKING:
-    from llmhrc.robot.sim.robot import SimHSR
+    from llmhrc.robot.sim.robot import SimConfig, SimHSR
 
 DETECTORS = ("yolo", "segmentation", "truth")
 DEMONSTRATORS = ("scripted", "browser", "keyboard")
@@ -128,6 +128,23 @@ class SimTaskWorld:
         from llmhrc.robot.sim.truth import true_scene
 
         return true_scene(self.robot.world)
+
+
+def sim_task(task: str, seed: int, start: Goal = (), config: SimConfig | None = None) -> tuple[SimHSR, SimTaskWorld]:
+    """The simulated HSR in scene ``seed`` of ``task`` (of ``robot.sim.tasks.TASKS``) with the facts
+    ``start`` set up first (``inside(apple, microwave)``), and its task world; the caller closes the robot."""
+    from llmhrc.robot.sim.robot import SimHSR
+    from llmhrc.robot.sim.tasks import TASKS, set_start
+
+    if task not in TASKS:
+        raise SessionError(f"unknown task {task!r}; tasks: {', '.join(TASKS)}")
+    robot = SimHSR(TASKS[task].scene_spec(seed), config)
+    try:
+        set_start(robot.world, start)
+    except Exception:
+        robot.close()
+        raise
+    return robot, SimTaskWorld(robot, task)
 
 
 def sim_robot(config: SessionConfig) -> SimHSR:

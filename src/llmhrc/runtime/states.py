@@ -22,3 +22,12 @@ class State(StrEnum):
     REFUSED = "refused"  # the command was refused, with the reason; nothing moved
     STOPPED = "stopped"
     ESTOPPED = "estopped"
+
+
+class StepState(StrEnum):
+    """Where one motion call of the plan stands, in the plan view."""
+
+    PENDING = "pending"
+    RUNNING = "running"
+    OK = "ok"
+    FAILED = "failed"

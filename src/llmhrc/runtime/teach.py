@@ -30,12 +30,13 @@ import numpy as np
 from llmhrc.core import MotionCall, Pose, Scene, SubTask
 from llmhrc.core.goals import Goal, Predicate
 from llmhrc.dmp import CartesianDMP, PoseTrajectory, to_frame
-from llmhrc.robot.abilities import Servoing
+from llmhrc.robot.abilities import Servoing, Settles, Snapshots
+from llmhrc.robot.base import Robot
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimConfig, SimHSR
-from llmhrc.robot.sim.tasks import TASKS, goal_holds
-from llmhrc.robot.sim.truth import true_scene
+from llmhrc.robot.sim.tasks import TASKS
 from llmhrc.runtime.sequence import CallRecord, run_subtasks, target_frame
+from llmhrc.runtime.setup import SimTaskWorld, TaskWorld
 from llmhrc.skills.dmp_library import DMPLibrary, StoredSkill
 from llmhrc.skills.naming import name_skill
 from llmhrc.skills.templates import SkillCall, expand
@@ -258,79 +259,116 @@ def teach(
     max_seconds: float = 180.0,
     config: SimConfig | None = None,
     on_event: Callable[[str], None] | None = None,
+    robot: Robot | None = None,
+    world: TaskWorld | None = None,
 ) -> TeachReport:
     """Teach sub-task ``task_id`` (see ``TEACH_TASKS``) in scene ``seed`` and save the skills in ``library``.
 
     Teaching happens when the sub-task fails with what the library already has, or when ``force``;
-    skills of the same names are replaced by the new demonstration.
+    skills of the same names are replaced by the new demonstration. The robot is the simulator in
+    the sub-task's scene unless ``robot`` and its ``world`` are given; it must put the scene back
+    after the first try (``Snapshots``) and follow the person's hand (``Servoing``).
 
     Raises:
         DemonstrationError: the demonstration cannot be learned from (too short, out of the workspace,
-            not finished, not cut into the expected segments); nothing is saved.
+            not finished, not cut into the expected segments), or the robot cannot be taught
+            this way; nothing is saved.
     """
     if task_id not in TEACH_TASKS:
         raise KeyError(f"cannot teach {task_id!r}; teachable sub-tasks: {', '.join(TEACH_TASKS)}")
     task = TEACH_TASKS[task_id]
+    if (robot is None) != (world is None):
+        raise ValueError("give both a robot and its task world, or neither (the simulator)")
+    if robot is None:
+        sim = SimHSR(task.scene(seed), config)
+        try:
+            return _teach(task, seed, library, sim, SimTaskWorld(sim, None), demonstrator, force, rate_hz,
+                          max_seconds, on_event)  # fmt: skip
+        finally:
+            sim.close()
+    for ability in (Snapshots, Servoing):
+        if not isinstance(robot, ability):
+            raise DemonstrationError(
+                f"this robot cannot be taught here: it lacks {ability.__name__} (robot.abilities), which "
+                "teaching outside a session needs; teach it inside a session (llmhrc run or serve)"
+            )
+    return _teach(task, seed, library, robot, world, demonstrator, force, rate_hz, max_seconds, on_event)
+
+
+def _teach(
+    task: TeachTask,
+    seed: int,
+    library: DMPLibrary,
+    robot: Robot,
+    world: TaskWorld,
+    demonstrator: str | Teleoperator,
+    force: bool,
+    rate_hz: float,
+    max_seconds: float,
+    on_event: Callable[[str], None] | None,
+) -> TeachReport:
+    task_id = task.id
+    assert isinstance(robot, Snapshots)  # checked by teach
     say = on_event or (lambda _msg: None)
     t_wall = time.perf_counter()
     known = {s.name: s for s in library.skills()}
     learned = [s.to_learned() for s in known.values()]
     report = TeachReport(task_id, seed, task.subtask, "", False, library=str(library.path))
-    with SimHSR(task.scene(seed), config) as robot:
-        before = robot.snapshot()
+    before = robot.snapshot()
+    scene = world.known_scene
 
-        def scene() -> Scene:
-            return true_scene(robot.world)
+    # 1. the sub-task as the robot knows it
+    current = expand([task.call], learned).subtasks
+    say(f"trying '{task.subtask}': {', '.join(str(c) for st in current for c in st.calls)}")
+    seq = run_subtasks(robot, current, scene, skills=known)
+    _settle(robot)
+    ok, why = world.goal_holds(task.goal)
+    report.attempt = _attempt_summary(seq.records, ok, why)
+    say(f"attempt: {report.attempt}")
+    if ok and not force:
+        report.success, report.wall_seconds = True, round(time.perf_counter() - t_wall, 2)
+        say("nothing to teach: the sub-task already succeeds (use force to teach it again)")
+        return report
 
-        # 1. the sub-task as the robot knows it
-        current = expand([task.call], learned).subtasks
-        say(f"trying '{task.subtask}': {', '.join(str(c) for st in current for c in st.calls)}")
-        seq = run_subtasks(robot, current, scene, skills=known)
-        robot.settle(0.5)
-        ok, why = goal_holds(robot.world, task.goal)
-        report.attempt = _attempt_summary(seq.records, ok, why)
-        say(f"attempt: {report.attempt}")
-        if ok and not force:
-            report.success, report.wall_seconds = True, round(time.perf_counter() - t_wall, 2)
-            say("nothing to teach: the sub-task already succeeds (use force to teach it again)")
-            return report
+    # 2. the scene is put back; 3. the person demonstrates
+    robot.restore(before)
+    teleop = (
+        make_demonstrator(demonstrator, robot, task, seed, rate_hz) if isinstance(demonstrator, str) else demonstrator
+    )
+    demo, scenes = record_demonstration(
+        robot, teleop, world.known_scene, rate_hz=rate_hz, max_seconds=max_seconds, say=say
+    )
+    # 4. name and fit each segment in its target's frame; 5. save with the updated sequence
+    proposal = fit_demonstration(task, demo, scenes, list(known))
+    say(f"recorded {demo.duration:.1f} s ({len(demo)} samples) in {len(proposal.skills)} segment(s)")
+    save_proposal(library, proposal)
+    new_calls = proposal.calls
+    report.demo_seconds = round(demo.duration, 2)
+    report.segment_seconds = proposal.segment_seconds
+    report.taught = True
+    report.skills = proposal.names
+    report.sequence = list(proposal.sequence)
+    report.edits = [str(e) for e in proposal.edits]
+    now = ", ".join(proposal.sequence)
+    say(f"saved {', '.join(proposal.names)} in {library.path}; '{task.subtask}' is now: {now}")
 
-        # 2. the scene is put back; 3. the person demonstrates
-        robot.restore(before)
-        teleop = (
-            make_demonstrator(demonstrator, robot, task, seed, rate_hz)
-            if isinstance(demonstrator, str)
-            else demonstrator
-        )
-        demo, scenes = record_demonstration(
-            robot, teleop, lambda: true_scene(robot.world), rate_hz=rate_hz, max_seconds=max_seconds, say=say
-        )
-        # 4. name and fit each segment in its target's frame; 5. save with the updated sequence
-        proposal = fit_demonstration(task, demo, scenes, list(known))
-        say(f"recorded {demo.duration:.1f} s ({len(demo)} samples) in {len(proposal.skills)} segment(s)")
-        save_proposal(library, proposal)
-        new_calls = proposal.calls
-        report.demo_seconds = round(demo.duration, 2)
-        report.segment_seconds = proposal.segment_seconds
-        report.taught = True
-        report.skills = proposal.names
-        report.sequence = list(proposal.sequence)
-        report.edits = [str(e) for e in proposal.edits]
-        now = ", ".join(proposal.sequence)
-        say(f"saved {', '.join(proposal.names)} in {library.path}; '{task.subtask}' is now: {now}")
-
-        # 6. resume: the rest of the updated sub-task after the taught part
-        last_dmp = max(i for i, c in enumerate(new_calls) if c.name == "dmp_publish")
-        rest = SubTask(task.subtask, tuple(new_calls[last_dmp + 1 :]))
-        seq = run_subtasks(robot, [rest], scene)
-        robot.settle(0.5)
-        ok, why = goal_holds(robot.world, task.goal)
-        failed = seq.first_failure
-        report.success = ok and failed is None
-        report.reason = why if not ok else (f"{failed.call} failed: {failed.result.detail}" if failed else "")
-        report.wall_seconds = round(time.perf_counter() - t_wall, 2)
-        say("resumed: " + ("the sub-task's goal holds" if report.success else f"not done: {report.reason}"))
+    # 6. resume: the rest of the updated sub-task after the taught part
+    last_dmp = max(i for i, c in enumerate(new_calls) if c.name == "dmp_publish")
+    rest = SubTask(task.subtask, tuple(new_calls[last_dmp + 1 :]))
+    seq = run_subtasks(robot, [rest], scene)
+    _settle(robot)
+    ok, why = world.goal_holds(task.goal)
+    failed = seq.first_failure
+    report.success = ok and failed is None
+    report.reason = why if not ok else (f"{failed.call} failed: {failed.result.detail}" if failed else "")
+    report.wall_seconds = round(time.perf_counter() - t_wall, 2)
+    say("resumed: " + ("the sub-task's goal holds" if report.success else f"not done: {report.reason}"))
     return report
+
+
+def _settle(robot: Robot) -> None:
+    if isinstance(robot, Settles):
+        robot.settle(0.5)
 
 
 @dataclass

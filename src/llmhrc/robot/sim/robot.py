@@ -40,6 +40,12 @@ FOLLOW_BASE_COST = 0.02
 FOLLOW_START_TOLERANCE = 0.05  # a trajectory must start this close to the hand, metres
 COLLISION_DEPTH = 0.003  # penetration that counts as a collision in follow's check, metres
 GRIPPER_EVENT_STEP = 0.01  # a commanded gripper width this far from the current command is a gripper event
+# an object grasped this far past the table's front edge and at most this high over the table is
+# taken, or set down, with the hand pitched down (``_reach_axis``); nothing standing on the table
+# itself is that far (kitchen.generate: at most 0.24 m), a plate's or a cavity's contents are
+FAR_REACH = 0.25
+LOW_REACH = 0.08
+REACH_PITCH = np.radians(15.0)
 CLOSE_SWEEP_MARGIN = 0.45  # radians: close_move starts its sweep this much wider than the door is seen
 
 
@@ -626,6 +632,8 @@ class SimHSR:
             if scene is None:
                 raise InvalidArgumentError(f"move_to_position({target!r}) needs a scene to resolve the name")
             tgt = resolve(target, scene, held=self.held, workspace_yaw=kitchen.TABLE_YAW)
+            if tgt.obj is not None and target == tgt.obj.name:
+                tgt = self._pitched_if_far_and_low(tgt)
         what = target if isinstance(target, str) else "pose"
         goal = tgt.pose
         pre = Pose(tuple(goal.p - tgt.approach * tgt.approach_distance), goal.quaternion)  # type: ignore[arg-type]
@@ -663,6 +671,14 @@ class SimHSR:
             self._grasp_candidate = tgt
         return MotionResult(res.ok, res.failure, res.detail, self.time - t0)
 
+    def _pitched_if_far_and_low(self, tgt: Target) -> Target:
+        """The grasp of an object far across the table and low (on a plate at the back, on a
+        microwave's cavity floor), with the hand pitched down ``REACH_PITCH`` (``_reach_axis``)."""
+        a = _reach_axis(tgt.pose.p, tgt.approach)
+        if a is tgt.approach:
+            return tgt
+        return Target(Pose.from_matrix(tgt.pose.p, hand_rotation(a)), a, tgt.approach_distance, tgt.obj)
+
     def reach_base(self, target: str, scene: Scene) -> tuple[float, float, float]:
         """Where the base will stand to reach ``target`` (Algorithm 2's triangle starts there)."""
         tgt = resolve(target, scene, held=self.held, workspace_yaw=kitchen.TABLE_YAW)
@@ -681,8 +697,8 @@ class SimHSR:
     def table_place_pose(self, x: float, y: float) -> Pose:
         """The grasp-site pose that sets what is held down on the table at (x, y), approached from the front."""
         height = self.held.grasp_height if self.held is not None else 0.04
-        rot = hand_rotation(facing(kitchen.TABLE_YAW))
-        return Pose.from_matrix(np.array([x, y, TABLE_HEIGHT + PLACE_CLEARANCE + height]), rot)
+        p = np.array([x, y, TABLE_HEIGHT + PLACE_CLEARANCE + height])
+        return Pose.from_matrix(p, hand_rotation(_reach_axis(p, facing(kitchen.TABLE_YAW))))
 
     def handover_pose(self) -> Pose:
         """The grasp-site pose that holds what is in the hand out to the person (``person``)."""
@@ -1019,3 +1035,14 @@ def _gripper_events(grip: np.ndarray | None, current: float) -> dict[int, str | 
             events[i] = level
         i = j + 1
     return events
+
+
+def _reach_axis(p: np.ndarray, approach: np.ndarray) -> np.ndarray:
+    """The hand's approach axis for grasp-site point ``p``: ``approach`` itself, or pitched down
+    ``REACH_PITCH`` where ``p`` lies ``FAR_REACH`` past the table's front edge and at most
+    ``LOW_REACH`` over the table: held level there, the upper arm rests on the table's front edge
+    before the fingers get there."""
+    depth = float((p[:2] - np.array([kitchen.TABLE_FRONT_X, 0.0])) @ facing(kitchen.TABLE_YAW)[:2])
+    if depth < FAR_REACH or p[2] > TABLE_HEIGHT + LOW_REACH:
+        return approach
+    return approach * np.cos(REACH_PITCH) - np.array([0.0, 0.0, np.sin(REACH_PITCH)])
