@@ -5,6 +5,7 @@ runs in tests/test_ui_browser.py and `make demo`); the robot, perception and the
 """
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -246,6 +247,23 @@ def test_a_refused_command_moves_nothing_and_says_why(tmp_path):
         assert _kinds(s)[-1] == EventKind.REFUSED
         with pytest.raises(SessionError):
             s.approve()  # nothing to approve
+
+
+def test_stop_while_planning_ends_planning_at_the_next_request_and_nothing_runs(tmp_path):
+    # each step of the command is translated by itself, and each invalid answer is repaired: up to
+    # ten slow requests, which a stop must not wait out
+    with RecordedServer([Reply("not json", delay_s=1.0)]) as srv, _goal_session(tmp_path, srv) as s:
+        q = s.robot.q()
+        s.submit("open the microwave, put the apple inside, shut the door, then switch it on")
+        time.sleep(1.5)
+        assert s.state == "planning"
+        s.stop()
+        assert s.wait(10) == "stopped"
+        assert "while planning" in s.status().reason and s.status().plan is None
+        assert len(srv.requests) <= 3  # the request under way when the stop came, at most one more
+        assert np.abs(s.robot.q() - q).max() < 1e-6
+        s.reset()  # the session takes the next command
+        assert s.state == "idle"
 
 
 def test_a_goal_far_from_the_command_is_asked_about_and_no_means_nothing_runs(tmp_path):

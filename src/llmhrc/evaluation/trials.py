@@ -419,7 +419,7 @@ def _run(spec: TrialSpec, rec: TrialRecord, connect: Connect | None) -> None:
     from llmhrc.planner.feasibility import check
     from llmhrc.planner.understanding import Refusal
     from llmhrc.planner.validate import PlanRejectedError
-    from llmhrc.robot.abilities import Settles
+    from llmhrc.robot.abilities import settle
     from llmhrc.robot.sim.tasks import TASKS
     from llmhrc.runtime.executor import Executor
     from llmhrc.runtime.perceive import recall_hidden
@@ -487,8 +487,7 @@ def _run(spec: TrialSpec, rec: TrialRecord, connect: Connect | None) -> None:
         # execution and success
         t = time.perf_counter()
         outcome = Executor(robot, perceiver, skills=skills).run(plan)
-        if isinstance(robot, Settles):
-            robot.settle(settings.settle_s)
+        settle(robot, settings.settle_s)
         rec.execute_s = round(time.perf_counter() - t, 3)
         rec.sim_s = round(robot.time, 2)
         rec.status = outcome.status

@@ -135,14 +135,21 @@ CLAUSE_OPENERS = ("please ", "first ", "then ", "now ", "and ", "also ", "afterw
                   "after that", "can you ", "could you ", "would you ", "will you ", "i want you to ",
                   "i need you to ", "i'd like you to ", "i want ", "i need ", "i'd like ")  # fmt: skip
 CLAUSES = re.compile(r"[,;.!?]| and then | then | and afterwards | after that ")
+# words that ask for heat, by the appliance that gives it
+HEATS: dict[str, tuple[str, ...]] = {
+    "microwave": ("warm", "heat", "reheat", "hot"),
+    "oven": ("roast", "bake", "cook", "toast"),
+}
 # a destination a command may leave unsaid, and the words that imply it ("warm up the apple": the microwave)
 IMPLIED_PLACES: dict[str, tuple[str, ...]] = {
-    "microwave": ("warm", "heat", "reheat", "microwave", "hot"),
-    "oven": ("roast", "bake", "cook", "toast"),
+    "microwave": (*HEATS["microwave"], "microwave"),
+    "oven": HEATS["oven"],
     "storage_box": ("clean", "clear", "tidy"),
 }
-# words that ask for heat, and so for an appliance switched on ("microwave" only as a verb)
-HEAT_WORDS = re.compile(r"\b(?:warm|heat|reheat|hot|roast|bake|cook|toast)|\bmicrowave\s+(?:the|it|this|that|my)\b")
+# a command asking for heat, and so for an appliance switched on ("microwave" only as a verb)
+HEAT_WORDS = re.compile(
+    r"\b(?:" + "|".join(w for words in HEATS.values() for w in words) + r")|\bmicrowave\s+(?:the|it|this|that|my)\b"
+)
 POWER_WORDS = re.compile(r"\b(?:turn|switch|power|start|run)")
 # words that may follow a determiner in a command this kitchen can take: parts, places, adjectives
 KNOWN_WORDS = frozenset(
@@ -187,14 +194,18 @@ KNOWN_WORDS = frozenset(
 )
 
 
+def _words_for(label: str) -> list[str]:
+    """What a command may call object ``label``: the label, spaced ("storage box"), its class's nouns."""
+    return [label, label.replace("_", " "), *NOUNS.get(class_of_label(label), ())]
+
+
 def named(command: str, understood: Understood) -> set[str]:
     """The goal's objects the command names."""
     text = command.lower()
     table = WHOLE_TABLE.search(text) is not None
     out: set[str] = set()
     for name in {a for st in understood.stages for p in st for a in p.args}:
-        words = [name, name.replace("_", " "), *NOUNS.get(class_of_label(name), ())]
-        said = any(re.search(rf"\b{re.escape(w)}(?:e?s)?\b", text) for w in words)
+        said = any(re.search(rf"\b{re.escape(w)}(?:e?s)?\b", text) for w in _words_for(name))
         if said or (table and kind_of_label(name) == Kind.GRASPABLE):
             out.add(name)
     return out
@@ -213,8 +224,7 @@ def unsaid_objects(command: str, understood: Understood) -> list[str]:
         if kind is Kind.GRASPABLE and name not in said:
             out.append(name)
         elif kind in (Kind.CONTAINER, Kind.APPLIANCE):
-            cls = class_of_label(name)
-            words = [name, name.replace("_", " "), *NOUNS.get(cls, ()), *IMPLIED_PLACES.get(cls, ())]
+            words = [*_words_for(name), *IMPLIED_PLACES.get(class_of_label(name), ())]
             if not any(re.search(rf"\b{re.escape(w)}", text) for w in words):
                 out.append(name)
     return out

@@ -116,6 +116,8 @@ class Planner:
         second_look: goal mode: examples for one more translation when the first ends in a refusal
             or a goal to confirm (a zero-shot answer's usual misses); its outcome is final unless its
             answers are invalid, when the first stands. None: the first outcome stands.
+        interrupt: called before each request to the model; it raises to end planning (the Session's
+            stop: a command with many steps asks the model many times).
     """
 
     backend: LLMBackend
@@ -128,6 +130,7 @@ class Planner:
     examples: Callable[[str], list[tuple[str, str]]] | None = None
     confirm: bool = True
     second_look: Callable[[str], list[tuple[str, str]]] | None = None
+    interrupt: Callable[[], None] | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -231,8 +234,7 @@ class Planner:
             try:
                 out = self._plan_goal(resolved, scene, open_doors, facts, understood, t0)
             except PlanRejectedError:
-                taught = [skill_key(t.name)[0] for t in self.learned]
-                actions = unknown_actions(resolved, scene, taught)
+                actions = unknown_actions(resolved, scene, self._taught_actions())
                 if not actions:
                     raise
                 # no valid goal, and a verb none of the skills does: that verb is the reason
@@ -288,6 +290,8 @@ class Planner:
         answers: list[str] = []
         first_problems: list[str] = []
         for attempt in (1, 2):
+            if self.interrupt is not None:
+                self.interrupt()
             c = self.backend.complete(messages, schema, self.token_budget())
             answers.append(c.text)
             got, problems = read(c)
@@ -299,6 +303,10 @@ class Planner:
                 raise PlanRejectedError(problems, c.text)
             messages = with_repair(messages, c.text, repair(problems))
         raise AssertionError("unreachable")
+
+    def _taught_actions(self) -> list[str]:
+        """The action of each taught skill (``wipe`` of ``wipe_plate``): words the robot also does."""
+        return [skill_key(t.name)[0] for t in self.learned]
 
     def _stated_goal(self, text: str, scene: Scene, problems: list[str]) -> Understood | None:
         """The goal a motions-mode answer states beside its plan (``"goal": [[facts], …]``), if it states one."""
@@ -337,8 +345,7 @@ class Planner:
                 return Refusal(understood_or.kind, understood_or.about, command, capabilities(scene, self.learned))
             understood = understood_or
             if self.confirm:
-                taught = [skill_key(t.name)[0] for t in self.learned]
-                why = doubt(command, understood, scene, taught=taught)
+                why = doubt(command, understood, scene, taught=self._taught_actions())
                 if why is not None:
                     return confirmation(understood, why)
         try:

@@ -125,6 +125,13 @@ class Settles(Protocol):
     def settle(self, seconds: float) -> None: ...
 
 
+def settle(robot: object, seconds: float) -> None:
+    """Let ``robot``'s world come to rest for ``seconds`` where it can (``Settles``); a real world
+    simply is where it is."""
+    if isinstance(robot, Settles):
+        robot.settle(seconds)
+
+
 @runtime_checkable
 class StreamsFrames(Protocol):
     """Calls each of ``on_frame`` with every head-camera frame it renders while it moves (the live view)."""

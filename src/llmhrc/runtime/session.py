@@ -34,9 +34,9 @@ from llmhrc.planner.feasibility import Verdict, check
 from llmhrc.planner.planner import Planner
 from llmhrc.planner.understanding import Refusal, Understood
 from llmhrc.planner.validate import validate
-from llmhrc.robot.abilities import Servoing, Settles, Snapshots, Stoppable, StreamsFrames, hold_still
+from llmhrc.robot.abilities import Servoing, Snapshots, Stoppable, StreamsFrames, hold_still, settle
 from llmhrc.robot.base import Robot
-from llmhrc.runtime.control import RunControl
+from llmhrc.runtime.control import RunControl, StoppedError
 from llmhrc.runtime.events import EventBus, EventKind, RunLog, new_run_id
 from llmhrc.runtime.executor import Executor
 from llmhrc.runtime.perceive import ScanPerceiver, TruthPerceiver, recall_hidden
@@ -601,11 +601,18 @@ class Session:
         try:
             planner = self.planner
             planner.learned = self._learned()
+            planner.interrupt = self._interrupt_planning
             out = planner.plan(
                 command, scene, self._goal(self.command, scene), self._open_doors(), self._facts, understood
             )
-        except LlmhrcError as e:
-            self._finish_failed(str(e))
+        except (LlmhrcError, StoppedError) as e:
+            if not self.control.stopped:
+                self._finish_failed(str(e))
+                return
+        if self.control.stopped:  # whatever planning came to, the person stopped it
+            self.state = State.ESTOPPED if self.control.emergency else State.STOPPED
+            self.reason = "stopped by the user while planning; nothing was run"
+            self.bus.emit(EventKind.MESSAGE, text=self.reason)
             return
         if isinstance(out, Refusal):
             self._refuse(out)
@@ -640,6 +647,11 @@ class Session:
                 return
             self._run_work((0, 0))
 
+    def _interrupt_planning(self) -> None:
+        """Before each request to the model: end planning once the person has stopped."""
+        if self.control.stopped:
+            raise StoppedError(self.control.emergency)
+
     def _run_work(self, start: tuple[int, int]) -> None:
         assert self.plan is not None
         self.state = State.RUNNING
@@ -668,8 +680,7 @@ class Session:
             self.reason = out.detail
             self._auto_teach(at[0])
             return
-        if isinstance(self.robot, Settles):
-            self.robot.settle(0.5)
+        settle(self.robot, 0.5)
         self._finish_done()
 
     def _gate(self, k: int) -> str | None:

@@ -30,7 +30,7 @@ import numpy as np
 from llmhrc.core import MotionCall, Pose, Scene, SubTask
 from llmhrc.core.goals import Goal, Predicate
 from llmhrc.dmp import CartesianDMP, PoseTrajectory, to_frame
-from llmhrc.robot.abilities import Servoing, Settles, Snapshots
+from llmhrc.robot.abilities import Servoing, Snapshots, settle
 from llmhrc.robot.base import Robot
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimConfig, SimHSR
@@ -321,7 +321,7 @@ def _teach(
     current = expand([task.call], learned).subtasks
     say(f"trying '{task.subtask}': {', '.join(str(c) for st in current for c in st.calls)}")
     seq = run_subtasks(robot, current, scene, skills=known)
-    _settle(robot)
+    settle(robot, 0.5)
     ok, why = world.goal_holds(task.goal)
     report.attempt = _attempt_summary(seq.records, ok, why)
     say(f"attempt: {report.attempt}")
@@ -335,9 +335,7 @@ def _teach(
     teleop = (
         make_demonstrator(demonstrator, robot, task, seed, rate_hz) if isinstance(demonstrator, str) else demonstrator
     )
-    demo, scenes = record_demonstration(
-        robot, teleop, world.known_scene, rate_hz=rate_hz, max_seconds=max_seconds, say=say
-    )
+    demo, scenes = record_demonstration(robot, teleop, scene, rate_hz=rate_hz, max_seconds=max_seconds, say=say)
     # 4. name and fit each segment in its target's frame; 5. save with the updated sequence
     proposal = fit_demonstration(task, demo, scenes, list(known))
     say(f"recorded {demo.duration:.1f} s ({len(demo)} samples) in {len(proposal.skills)} segment(s)")
@@ -356,7 +354,7 @@ def _teach(
     last_dmp = max(i for i, c in enumerate(new_calls) if c.name == "dmp_publish")
     rest = SubTask(task.subtask, tuple(new_calls[last_dmp + 1 :]))
     seq = run_subtasks(robot, [rest], scene)
-    _settle(robot)
+    settle(robot, 0.5)
     ok, why = world.goal_holds(task.goal)
     failed = seq.first_failure
     report.success = ok and failed is None
@@ -364,11 +362,6 @@ def _teach(
     report.wall_seconds = round(time.perf_counter() - t_wall, 2)
     say("resumed: " + ("the sub-task's goal holds" if report.success else f"not done: {report.reason}"))
     return report
-
-
-def _settle(robot: Robot) -> None:
-    if isinstance(robot, Settles):
-        robot.settle(0.5)
 
 
 @dataclass
