@@ -59,3 +59,47 @@ def test_any_adapter_gets_the_zero_shot_prompts_it_was_trained_on_and_no_adapter
     assert default_shots(EmbeddedBackend(EmbeddedConfig(lora=retrained))) == 0  # nothing started
     assert default_shots(EmbeddedBackend(EmbeddedConfig(lora=retrained)), mode="skills") == SHOTS_WITHOUT_ADAPTER
     assert default_shots(EmbeddedBackend(EmbeddedConfig(lora="none"))) == SHOTS_WITHOUT_ADAPTER
+
+
+def test_a_killed_llmhrc_leaves_no_server_behind(tmp_path):
+    import contextlib
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = (
+        "import signal, time\n"
+        "signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})  # as some threads have it\n"
+        "from llmhrc.planner.backends import EmbeddedBackend, EmbeddedConfig\n"
+        "b = EmbeddedBackend(EmbeddedConfig(threads=1)).start()\n"
+        "print(b.server._proc.pid, flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    server = 0
+    try:
+        server = int(parent.stdout.readline())
+        with open(f"/proc/{server}/status") as f:
+            blocked = int(next(line for line in f if line.startswith("SigBlk:")).split()[1], 16)
+        assert not blocked & (1 << (signal.SIGTERM - 1))  # so that stop()'s SIGTERM ends it
+        parent.send_signal(signal.SIGKILL)  # no close, no atexit: the process is gone at once
+        parent.wait(10)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            try:
+                os.kill(server, 0)
+            except ProcessLookupError:
+                break
+            with open(f"/proc/{server}/stat") as f:  # a zombie has ended too (init reaps it)
+                if f.read().split(") ")[-1].startswith("Z"):
+                    break
+            time.sleep(0.2)
+        else:
+            pytest.fail("llama-server outlived the process that started it")
+    finally:
+        parent.kill()
+        if server:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(server, signal.SIGKILL)  # whatever failed, no server is left behind

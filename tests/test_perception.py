@@ -8,12 +8,12 @@ import pytest
 from typer.testing import CliRunner
 
 from llmhrc.core import Scene, SceneObject
+from llmhrc.core.labelling import lateral
 from llmhrc.evaluation.perception import marker_points
 from llmhrc.perception import WeightsError, obstacles_between, robust_depth
 from llmhrc.perception.detection import Detection
 from llmhrc.perception.detectors import make_detector
 from llmhrc.perception.detectors.segmentation import SegmentationDetector
-from llmhrc.perception.labelling import lateral
 from llmhrc.perception.metrics import MAP50, mean_ap
 from llmhrc.perception.pipeline import perceive_frame, place
 from llmhrc.perception.tracking import LabelTracker

@@ -281,6 +281,51 @@ def test_a_second_microwave_seen_mid_command_is_a_misdetection_and_gets_no_label
     assert sorted(out) == ["microwave", "oven"]
 
 
+def test_a_far_detection_only_confirms_an_object_near_where_it_was():
+    from llmhrc.perception.pipeline import Percept
+    from llmhrc.perception.tracking import FAR_RANGE
+
+    def p(cls, x, y, range_m=1.0):
+        pos = np.array([x, y, 0.77])
+        return Percept(cls, 0.6, (0, 0, 1, 1), pos, pos, (0.07, 0.07, 0.07), range_m=range_m)
+
+    far = FAR_RANGE + 0.5
+    known = {"apple": p("apple", 1.21, 0.95), "cup": p("cup", 1.1, -0.6)}
+    # the apple unseen inside the microwave; the bowl's orange 2.8 m away read as an apple
+    out = carry_labels(known, {"apple": p("apple", 1.08, -0.83, far), "cup": p("cup", 1.1, -0.61, far)})
+    assert sorted(out) == ["apple", "cup"]
+    assert out["apple"].position[1] == pytest.approx(0.95)  # not moved to the far detection
+    assert out["cup"].position[1] == pytest.approx(-0.61)  # a far re-detection near where it was counts
+    assert "apple" in carry_labels(known, {"apple": p("apple", 1.08, -0.83)})  # near the camera: it moved
+    assert carry_labels(known, {"apple": p("apple", 1.08, -0.83)})["apple"].position[1] == pytest.approx(-0.83)
+
+
+def test_after_opening_the_microwave_from_its_side_the_apple_stays_inside_for_perception():
+    from llmhrc.core.goals import parse_goal
+    from llmhrc.runtime.perceive import recall_hidden
+    from llmhrc.runtime.setup import sim_task
+
+    robot, world = sim_task("warm_up_apple", 31, parse_goal(["inside(apple, microwave)"]))
+    try:
+        perceiver = ScanPerceiver(make_detector("yolo", tiles=True))  # as the runtime detects
+        scene = recall_hidden(perceiver, perceiver.scene(robot), world.facts())
+        calls = (
+            MotionCall("move_to_position", ("microwave_handle",)),
+            MotionCall("gripper_control", ("close",)),
+            MotionCall("base_cycle_move", (0.3, 88)),
+            MotionCall("gripper_control", ("open",)),
+            MotionCall("move_to_position", ("init",)),
+        )
+        ex = Executor(robot, perceiver)
+        assert ex.run(Plan((SubTask("open the microwave", calls),))).status == "done"
+        after = ex.perceive()  # from beside the cabinet, looking down the table at the orange bowl
+        truth = world.known_scene().get("apple").p
+        assert np.linalg.norm((after.get("apple").p - truth)[:2]) < 0.05
+        assert np.linalg.norm((scene.get("apple").p - truth)[:2]) < 0.05
+    finally:
+        robot.close()
+
+
 def test_a_container_seen_far_from_where_it_stood_is_not_taken_for_it():
     from llmhrc.perception.pipeline import Percept
 

@@ -291,3 +291,32 @@ def test_a_destination_the_goal_leaves_out_is_asked_about():
     assert unheeded_places("drop cup2 into bowl", down) == ["bowl"]
     assert unheeded_places("remove cup2 from inside the storage_box", down) == []  # a source, not a destination
     assert unheeded_places("put cup2 on the plate", Understood((parse_goal("on(cup2, plate)"),))) == []
+
+
+def test_a_plural_puts_every_object_of_its_class_where_the_goal_puts_one():
+    table = instance("clean_table", 0)
+    one_bottle = _goal(["inside(cup, storage_box)", "inside(bottle2, storage_box)"])
+    with RecordedServer([Reply(one_bottle)]) as srv:
+        planner = make_planner(srv.backend(), mode="goal", shots=0)
+        out = planner.plan("put the cup and the bottles in the storage box", table.scene, (), table.open_doors)
+        assert isinstance(out, PlanResult)
+        assert set(map(str, out.understood.goal)) == {
+            "inside(cup, storage_box)",
+            "inside(bottle1, storage_box)",
+            "inside(bottle2, storage_box)",
+        }
+        assert len(out.plan.subtasks) == 3 and out.verdict.feasible
+        # one bottle named: the goal stays as the model read it
+        out = planner.plan("put the cup and bottle2 in the storage box", table.scene, (), table.open_doors)
+        assert isinstance(out, PlanResult) and "bottle1" not in str(out.understood.goal)
+
+
+def test_a_plural_adds_no_fact_two_objects_cannot_share():
+    from llmhrc.planner.plurals import complete_plurals
+
+    scene = instance("put_stack", 0).scene
+    assert len(scene.of_class("cup")) == 3  # cup3 is left out of each goal below
+    stacked = parse_stages([["stacked(cup1, cup2)"]])
+    assert complete_plurals("stack the cups", stacked, scene) == stacked
+    held = parse_stages([["holding(cup1)"]])
+    assert complete_plurals("pick up the cups", held, scene) == held

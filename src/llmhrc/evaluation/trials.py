@@ -6,7 +6,9 @@ another ``connect`` is given) and returns a
 category (``TrialFailure``). It never raises: an unexpected error is a record too.
 
 Labels. The planner and the executor see perception's scene, labelled by Algorithm 1 (``cup1`` is
-the leftmost cup as the robot sees it); the simulator names its objects its own way. Each
+the leftmost cup as the robot sees it). The simulator names its objects the same way from the
+robot's start pose (so a command's ``cup1`` is the simulator's), but a missed object, a false
+detection or a start fact that moves an object can make the two differ. Each
 perceived free object is matched to the nearest true object of its class (within
 ``MATCH_RADIUS``); appliances, handles and knobs are unique in a kitchen and match by name.
 The simulator's true scene is then *relabelled* with the perceived labels (true positions,
@@ -137,9 +139,10 @@ class TrialSettings:
 class TrialSpec:
     """One trial: ``task`` on scene ``seed``, with the taught skills (``hrc``) or the basic library only.
 
-    A person's own command (``llmhrc eval --commands``) gives ``command``, its reference ``goal`` (predicates,
-    in the simulator's names; empty: the task's), facts the simulator sets up first (``start``), and a
-    ``label`` the report groups it by (default: the task).
+    A person's own command (``llmhrc eval --commands``) gives ``command``, its reference ``goal``
+    (predicates, in the simulator's names, which are Algorithm 1's from the start pose; empty: the
+    task's), facts the simulator sets up first (``start``), and a ``label`` the report groups it by
+    (default: the task).
     """
 
     task: str

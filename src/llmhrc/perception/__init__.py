@@ -1,8 +1,7 @@
-"""Perception: detect objects in RGB, place them in the world from depth, label them, find obstacles."""
+"""Perception: detect objects in RGB, place them in the world from depth, track their labels, find obstacles."""
 
 from llmhrc.perception.detection import Detection, Detector, WeightsError
 from llmhrc.perception.geometry import deproject, robust_depth
-from llmhrc.perception.labelling import label_left_to_right
 from llmhrc.perception.obstacles import obstacles_between
 
 __all__ = [
@@ -10,7 +9,6 @@ __all__ = [
     "Detector",
     "WeightsError",
     "deproject",
-    "label_left_to_right",
     "obstacles_between",
     "robust_depth",
 ]

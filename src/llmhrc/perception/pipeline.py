@@ -74,6 +74,7 @@ class Percept:
     # evidence it was fitted to; 0 and None where the pose did not come from a body fit
     quality: float = 0.0
     body: BodyEvidence | None = None
+    range_m: float = 0.0  # horizontal distance from the camera to the surface seen (0: not from a frame)
 
 
 def _front_plane(frame: CameraFrame, det: Detection, d: float) -> tuple[float, np.ndarray, np.ndarray] | None:
@@ -199,7 +200,9 @@ def place(det: Detection, frame: CameraFrame, others: tuple[Detection, ...] = ()
     hgt, wid = depth.shape
     m = BORDER_PX
     truncated = det.box[0] <= m or det.box[1] <= m or det.box[2] >= wid - m or det.box[3] >= hgt - m
-    return Percept(det.cls, det.score, det.box, surf, pos, size, yaw, truncated, quality, body)
+    return Percept(
+        det.cls, det.score, det.box, surf, pos, size, yaw, truncated, quality, body, float(np.linalg.norm(ray[:2]))
+    )
 
 
 def perceive_frame(detector: Detector, frame: CameraFrame) -> list[Percept]:

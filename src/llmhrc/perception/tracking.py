@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmhrc.core.catalog import APPLIANCES, CONTAINERS, Kind, kind_of
+from llmhrc.core.labelling import label_left_to_right
 from llmhrc.perception.appliance_fit import pose_cost
 from llmhrc.perception.appliance_model import door_corners
-from llmhrc.perception.labelling import label_left_to_right
 from llmhrc.perception.pipeline import (
     Percept,
     align_part_list,
@@ -27,6 +27,11 @@ from llmhrc.perception.pipeline import (
 from llmhrc.perception.polygons import clip_polygon, convex_hull, polygon_area
 
 TRACK_RADIUS = 0.10  # metres: a re-detection this close to a known object is that object, and keeps its label
+# metres from the camera beyond which a later scan's detection only confirms a known object near where it
+# was: far along the table, a few pixels of the orange bowl read as an apple (the scan after the robot
+# opened the microwave from its side). Over two evaluation runs (YOLO), 6 of the 38 graspables and
+# containers detected beyond 2.25 m were not that object, against 2 of 533 between 1.1 and 2.25 m
+FAR_RANGE = 2.25
 MAX_FOUNDING_COST = 3.0  # a cut-off appliance view fitted worse than this founds no track
 SAME_APPLIANCE_MARGIN = 1.0  # see LabelTracker._explained_by (units of BodyFit.cost)
 FOOTPRINT_SHARE = 0.3  # an appliance shape covering this share of another's: one of the two is wrong
@@ -289,7 +294,8 @@ def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[s
                 used_new.add(i)
                 used_old.add(j)
                 out[old[j][0]] = _kept(old[j][1], new[i], near=True)
-        rest_new = [i for i in range(len(new)) if i not in used_new]
+        # a far detection no known object explains is left out: not a moved object, nor a new one
+        rest_new = [i for i in range(len(new)) if i not in used_new and new[i].range_m <= FAR_RANGE]
         rest_old = [j for j in range(len(old)) if j not in used_old]
         # the one that moved (a container is not: the basic library cannot pick one up, so one
         # seen far from where it was is another, or a misdetection)

@@ -28,6 +28,7 @@ from llmhrc.planner.clauses import split_clauses
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
 from llmhrc.planner.confirm import CONFIRM, confirmation, doubt, unknown_actions
 from llmhrc.planner.feasibility import Verdict, check
+from llmhrc.planner.plurals import complete_plurals
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
 from llmhrc.planner.search import NoPlanError, search
@@ -343,7 +344,7 @@ class Planner:
             understood_or, answers, first_problems, attempts = self._understand(command, scene, examples)
             if isinstance(understood_or, Refusal):
                 return Refusal(understood_or.kind, understood_or.about, command, capabilities(scene, self.learned))
-            understood = understood_or
+            understood = Understood(complete_plurals(command, understood_or.stages, scene))
             if self.confirm:
                 why = doubt(command, understood, scene, taught=self._taught_actions())
                 if why is not None:

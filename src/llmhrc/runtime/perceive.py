@@ -71,7 +71,8 @@ class ScanPerceiver:
 
     Later scans keep an object's label when it is re-detected near where it was, give a moved one
     (the only unmatched object of its class) its old label, and keep an object not seen this time
-    (hidden behind a door, in the hand) where it was last seen. Appliances never move during a
+    (hidden behind a door, in the hand) where it was last seen; a detection far from the camera
+    (``tracking.FAR_RANGE``) only confirms an object near where it was. Appliances never move during a
     command: each keeps the best estimate of its pose so far (``better_fixture``: the pose that
     explains both scans' views, else the better pinned-down one), while handles and knobs are
     read afresh (a handle moves with its door): from the kept pose with the door angle read

@@ -14,6 +14,7 @@ import numpy as np
 
 from llmhrc.core import catalog
 from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, TABLE_HEIGHT
+from llmhrc.core.labelling import label_left_to_right
 from llmhrc.robot.sim import hsr_model
 
 TABLE_FRONT_X = 0.90
@@ -156,29 +157,28 @@ def generate(
     rng.shuffle(wanted)
     slack = length - sum(2 * object_footprint(c) for c in wanted) - gap * (len(wanted) + 1)
     extra_gaps = rng.dirichlet(np.ones(len(wanted) + 1)) * slack
-    objects: dict[str, Placement] = {}
-    counts: dict[str, int] = {}
+    placed: list[Placement] = []
     cursor = 0.10
     for c, g in zip(wanted, extra_gaps):
         cursor += gap + g
         half = object_footprint(c)
         y = -sign * (cursor + half)
         cursor += 2 * half
-        counts[c] = counts.get(c, 0) + 1
         depth = CONTAINERS[c].radius_x if c in CONTAINERS else GRASPABLES[c].radius
         x = TABLE_FRONT_X + 0.08 + depth + float(rng.uniform(0.0, 0.12))
         yaw = float(rng.uniform(-0.3, 0.3)) if c == "storage_box" else float(rng.uniform(-np.pi, np.pi))
-        objects[f"{c}{counts[c]}"] = Placement(c, x, float(y), yaw)
-    # single instances keep the plain class name (apple, plate); repeated ones are numbered
-    renamed: dict[str, Placement] = {}
-    for name, p in objects.items():
-        renamed[p.cls if counts[p.cls] == 1 else name] = p
+        placed.append(Placement(c, x, float(y), yaw))
 
     base = (
         float(rng.uniform(0.12, 0.22)),
         float(rng.uniform(-0.25, 0.25)),
         float(rng.uniform(-0.1, 0.1)),
     )
+    # named as Algorithm 1 labels them from the start pose (cup1 the leftmost cup; a single
+    # apple plain apple), so that a command's cup1 is the same cup in the simulator, in
+    # perception and in every tool; in the order they stand along the table (the model's)
+    label = {id(p): name for name, p in label_left_to_right(placed, lambda p: p.cls, lambda p: (p.x, p.y), base)}
+    renamed = {label[id(p)]: p for p in placed}
     light = (float(rng.uniform(-0.5, 1.5)), float(rng.uniform(-1.5, 1.5)), float(rng.uniform(2.2, 3.2)))
     return SceneSpec(seed, base, appliances, renamed, dict(door_angles or {}), light)
 
