@@ -37,6 +37,21 @@ def test_repeated_classes_are_numbered_and_single_ones_are_not():
     assert {"cup1", "cup2", "apple"} <= names
 
 
+def test_numbered_objects_are_named_left_to_right_as_the_robot_sees_them_at_the_start():
+    from llmhrc.core.labelling import lateral
+
+    sides = set()
+    for seed in range(12):
+        spec = kitchen.generate(seed, required=("cup", "cup", "cup", "bottle", "bottle"))
+        sides.add(spec.objects["cup1"].y > 0)
+        for cls in ("cup", "bottle"):
+            group = sorted((n, p) for n, p in spec.objects.items() if p.cls == cls)
+            left = [lateral((p.x, p.y), spec.base) for _, p in group]
+            assert [n for n, _ in group] == [f"{cls}{k}" for k in range(1, len(group) + 1)]
+            assert left == sorted(left, reverse=True), (seed, cls)  # cup1 is the leftmost (Algorithm 1)
+    assert sides == {True, False}  # objects stood on either side of the table's middle
+
+
 def test_every_scene_has_the_papers_appliances_within_reach_of_the_table_front():
     for seed in range(10):
         spec = kitchen.generate(seed)
