@@ -101,6 +101,25 @@ def test_algorithm_2_orders_obstacles_nearest_first_and_skips_fixtures():
     assert [o.name for o in obstacles_between(scene, "apple", (0.2, 0.0, 0.0))] == ["bottle", "cup"]
 
 
+def test_a_crowded_table_gives_the_roomiest_spot_left_and_none_when_nothing_fits():
+    from llmhrc.perception.obstacles import CLEARANCES, free_place, roomiest_place
+
+    apple = SceneObject("apple", "apple", (1.05, 0.0, 0.76), (0.074, 0.074, 0.066))
+    # a strip of table between two cups 0.23 m apart: room for the apple with 3 cm free around
+    # it, not with 5 or 9
+    cups = (SceneObject("cup1", "cup", (1.05, 0.6, 0.77), (0.068, 0.068, 0.1)),
+            SceneObject("cup2", "cup", (1.05, 0.83, 0.77), (0.068, 0.068, 0.1)))  # fmt: skip
+    scene = Scene((apple, *cups))
+    strip = ((1.0, 1.08), (0.6, 0.83))
+    assert free_place(scene, apple, strip, [], clearance=CLEARANCES[0]) is None
+    spot = roomiest_place(scene, apple, strip, [])
+    assert spot is not None and 0.7 < spot[1] < 0.73
+    assert free_place(scene, apple, strip, [], clearance=CLEARANCES[1]) is None  # the roomiest that fits
+    assert free_place(scene, apple, strip, [], clearance=CLEARANCES[2]) == spot
+    narrow = Scene((apple, *(SceneObject(c.name, c.cls, (1.05, y, 0.77), c.size) for c, y in zip(cups, (0.6, 0.72)))))
+    assert roomiest_place(narrow, apple, ((1.0, 1.08), (0.6, 0.72)), []) is None
+
+
 def test_robust_depth_rejects_the_background_and_reports_empty_depth():
     depth = np.full((100, 100), 2.0, np.float32)
     depth[40:60, 45:55] = 1.0  # a thin object in front of a wall

@@ -98,6 +98,27 @@ def free_place(
     return best
 
 
+CLEARANCES = (0.09, 0.05, 0.03, 0.02)  # free table around a set-down spot, roomiest first
+
+
+def roomiest_place(
+    scene: Scene,
+    obj: SceneObject,
+    table: tuple[tuple[float, float], tuple[float, float]],
+    keep_clear: list[tuple[np.ndarray, np.ndarray]],
+    *,
+    approach: np.ndarray | None = None,
+    within: float = np.inf,
+) -> tuple[float, float] | None:
+    """``free_place`` with the most free table around it that a crowded table still leaves
+    (``CLEARANCES``); None when not even the tightest fits."""
+    for c in CLEARANCES:
+        spot = free_place(scene, obj, table, keep_clear, clearance=c, approach=approach, within=within)
+        if spot is not None:
+            return spot
+    return None
+
+
 APPROACH_LANE = 0.45  # metres before a spot that the hand and what it carries sweep through
 HAND_HALF_WIDTH = 0.05  # the open fingers' half-width across the approach
 

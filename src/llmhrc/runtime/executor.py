@@ -20,7 +20,7 @@ from llmhrc.core import Failure, InvalidArgumentError, MotionCall, MotionResult,
 from llmhrc.core.catalog import BESIDE_MAX, CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind
 from llmhrc.core.errors import LlmhrcError, UnknownObjectError
 from llmhrc.core.scene import PLACES, TargetName
-from llmhrc.perception.obstacles import free_place, obstacles_between
+from llmhrc.perception.obstacles import obstacles_between, roomiest_place
 from llmhrc.robot.abilities import HandsOver, KnowsGrasp, PlansReach, SetsDown, Stoppable, hold_still
 from llmhrc.robot.base import Robot
 from llmhrc.robot.targets import Held, in_container, local_xy
@@ -31,7 +31,6 @@ from llmhrc.runtime.sequence import CallRecord, PlayableSkill, execute_call
 from llmhrc.skills.learned import DMP_PUBLISH
 
 MAX_REMOVALS = 3
-BESIDE_CLEARANCES = (0.09, 0.05, 0.03, 0.02)  # free table around a spot beside another object, roomiest first
 # an object must stand this much nearer the base than the target to be in the way: neighbours on
 # the table beside the target are inside the paper's triangle but not on the hand's path
 OBSTACLE_SHORT_OF = 0.08
@@ -262,20 +261,13 @@ class Executor:
             near = scene.get(target.base)  # raises UnknownObjectError → a perception miss
             beside = SceneObject(what.name, what.cls, near.position, what.size)
             # the roomiest spot that is still beside it
-            spot = next(
-                (
-                    s
-                    for c in BESIDE_CLEARANCES
-                    if (s := free_place(scene, beside, area, [], clearance=c, approach=approach, within=BESIDE_MAX))
-                ),
-                None,
-            )
+            spot = roomiest_place(scene, beside, area, [], approach=approach, within=BESIDE_MAX)
             if spot is None:
                 return MotionResult.failed(
                     Failure.UNREACHABLE, f"{call}: the table has no free spot for {held.name} beside {target.base}"
                 )
         else:
-            spot = free_place(scene, what, area, [], approach=approach)
+            spot = roomiest_place(scene, what, area, [], approach=approach)
             if spot is None:
                 return MotionResult.failed(Failure.UNREACHABLE, f"{call}: the table has no free spot for {held.name}")
         self.bus.emit(EventKind.MESSAGE, text=f"{call}: setting {held.name} down at ({spot[0]:.2f}, {spot[1]:.2f})")
@@ -375,7 +367,7 @@ class Executor:
             name = TargetName.parse(later).base
             if name in scene and name != obs.name:
                 keep.append((np.asarray(self._reach_base(later, scene)[:2], float), scene.get(name).p[:2]))
-        spot = free_place(scene, obs, self.robot.table_area(), keep)
+        spot = roomiest_place(scene, obs, self.robot.table_area(), keep)
         if spot is None:
             raise _BlockedError(Failure.COLLISION, f"{obs.name} blocks {target} and the table has no free place for it")
         steps: list[tuple[str, Callable[[], MotionResult]]] = [
