@@ -304,20 +304,14 @@ def test_after_opening_the_microwave_from_its_side_the_apple_stays_inside_for_pe
     from llmhrc.core.goals import parse_goal
     from llmhrc.runtime.perceive import recall_hidden
     from llmhrc.runtime.setup import sim_task
+    from llmhrc.skills.templates import SkillCall, expand
 
     robot, world = sim_task("warm_up_apple", 31, parse_goal(["inside(apple, microwave)"]))
     try:
         perceiver = ScanPerceiver(make_detector("yolo", tiles=True))  # as the runtime detects
         scene = recall_hidden(perceiver, perceiver.scene(robot), world.facts())
-        calls = (
-            MotionCall("move_to_position", ("microwave_handle",)),
-            MotionCall("gripper_control", ("close",)),
-            MotionCall("base_cycle_move", (0.3, 88)),
-            MotionCall("gripper_control", ("open",)),
-            MotionCall("move_to_position", ("init",)),
-        )
         ex = Executor(robot, perceiver)
-        assert ex.run(Plan((SubTask("open the microwave", calls),))).status == "done"
+        assert ex.run(expand([SkillCall("open", ("microwave",))], (), scene)).status == "done"
         after = ex.perceive()  # from beside the cabinet, looking down the table at the orange bowl
         truth = world.known_scene().get("apple").p
         assert np.linalg.norm((after.get("apple").p - truth)[:2]) < 0.05
