@@ -7,7 +7,8 @@ import pytest
 
 from llmhrc.core import Pose
 from llmhrc.core.catalog import DOOR_OPEN
-from llmhrc.robot.sim.robot import WORKSPACE, SimHSR
+from llmhrc.robot.sim.motions import WORKSPACE
+from llmhrc.robot.sim.robot import SimHSR
 from llmhrc.robot.sim.tasks import TASKS, door_angle
 from llmhrc.teleop import (
     MAX_LINEAR,

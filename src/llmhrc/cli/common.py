@@ -99,6 +99,13 @@ BaseUrl = Annotated[
     typer.Option(help="an OpenAI-compatible server, e.g. http://127.0.0.1:11434/v1 (env LLMHRC_LLM_BASE_URL); "
     "unset: the embedded local model"),
 ]  # fmt: skip
+RobotOpt = Annotated[
+    str,
+    typer.Option(
+        "--robot",
+        help="sim: the simulated HSR in this process; ros2: the robot [robot.ros2] names (or `llmhrc sim ros2-bridge`)",
+    ),
+]
 Model = Annotated[str | None, typer.Option(help="model name at that server (env LLMHRC_LLM_MODEL)")]
 ApiKey = Annotated[str | None, typer.Option(help="API key (env LLMHRC_LLM_API_KEY)", show_default=False)]
 Gguf = Annotated[Path | None, typer.Option(help="embedded model: your own GGUF file (env LLMHRC_LLM_GGUF)")]
@@ -156,3 +163,22 @@ def similarity_choice(name: str) -> Similarity:
     if name not in SIMILARITIES:
         raise typer.BadParameter(f"--similarity must be one of {', '.join(SIMILARITIES)}, not {name!r}")
     return name  # type: ignore[return-value]
+
+
+def check_robot(robot: str) -> str:
+    """``robot`` if it is ``sim`` or ``ros2``; else a usage error."""
+    from llmhrc.runtime.setup import ROBOTS
+
+    if robot not in ROBOTS:
+        raise typer.BadParameter(f"unknown robot {robot!r}: use one of {', '.join(ROBOTS)}", param_hint="--robot")
+    return robot
+
+
+def connect_robot(robot: str, task: str | None) -> tuple[object, object] | tuple[None, None]:
+    """(robot, task world) for ``--robot ros2``; (None, None) for the simulator the caller makes."""
+    if check_robot(robot) == "sim":
+        return None, None
+    from llmhrc.runtime.setup import ros2_task
+
+    console.print("connecting to the ROS 2 robot…")
+    return ros2_task(task)

@@ -20,7 +20,10 @@ from llmhrc.cli.common import (
     Lora,
     Mode,
     Model,
+    RobotOpt,
     Threads,
+    check_robot,
+    connect_robot,
     console,
     finite,
     provider_backend,
@@ -210,8 +213,12 @@ def run(
     lora: Lora = None,
     threads: Threads = 2,
     mode: Mode = "goal",
+    robot: RobotOpt = "sim",
 ) -> None:
-    """Run COMMAND on the simulated robot: perceive, plan, review, execute, teach where needed.
+    """Run COMMAND on the robot: perceive, plan, review, execute, teach where needed.
+
+    The robot is the simulated HSR in this process, or with --robot ros2 the ROS 2 robot that
+    [robot.ros2] of config.toml names (`llmhrc sim ros2-bridge` serves the simulator that way).
 
     Prints every step as it happens and writes a run log (JSON lines). Ctrl-C stops the robot
     (it holds where it is). A plan the feasibility check rejects is shown with the reason and not
@@ -225,8 +232,16 @@ def run(
     from llmhrc.runtime.session import Session
     from llmhrc.runtime.setup import SessionConfig
 
+    check_robot(robot)
     matched = task_of_command(command)
     task_id = task or (matched.id if matched else "warm_up_apple")
+    try:
+        bot, world = connect_robot(robot, task)
+    except LlmhrcError as e:
+        console.print(f"[red]error:[/] {escape(str(e))}")
+        raise typer.Exit(2) from None
+    if world is not None:
+        task_id = getattr(world, "task", None)  # the bridge's task; a real robot has none
     cfg = SessionConfig(
         task=task_id,
         seed=seed,
@@ -241,10 +256,12 @@ def run(
     try:
         backend = provider_backend(base_url, model, api_key, gguf, threads, lora)
     except (LlmhrcError, ValueError) as e:
+        if bot is not None:
+            bot.close()  # type: ignore[attr-defined]
         console.print(f"[red]error:[/] {escape(str(e))}")
         raise typer.Exit(2) from None
     try:
-        with backend, Session(cfg, planner=make_planner(backend, mode=mode)) as session:
+        with backend, Session(cfg, planner=make_planner(backend, mode=mode), robot=bot, world=world) as session:  # type: ignore[arg-type]
             session.bus.subscribe(print_event)
             state = drive_session(
                 session, command, answer=answer, yes=yes, demonstrator=demonstrator, run_infeasible=run_infeasible

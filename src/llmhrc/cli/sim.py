@@ -133,3 +133,45 @@ def _library_skills(path: Path) -> dict:
             return library_skills(lib)
     except DMPLibraryError as e:
         raise typer.BadParameter(str(e)) from None
+
+
+@sim_app.command("ros2-bridge")
+def sim_ros2_bridge(
+    task: Annotated[str, typer.Option(help="task whose kitchen to serve (see `llmhrc sim tasks`)")] = "warm_up_apple",
+    seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed")] = 0,
+    max_speed: Annotated[
+        float, typer.Option(min=1.0, max=50.0, help="simulated seconds per wall second at most while a goal runs")
+    ] = 10.0,
+) -> None:
+    """Serve the simulated HSR in TASK's kitchen as a ROS 2 robot until Ctrl-C.
+
+    Joint states and odometry at 100 Hz, head RGB-D with CameraInfo at 10 Hz, FollowJointTrajectory
+    servers for the arm, head and omni base, a GripperCommand server: the names of [robot.ros2]
+    (defaults: an HSR-B). Then, in another terminal: llmhrc run --robot ros2 "warm up the apple".
+    The domain is ROS_DOMAIN_ID's.
+    """
+    import os
+    import signal
+
+    check_task(task)
+    from llmhrc.robot.ros2.dds import ros_available
+
+    missing = ros_available()
+    if missing:
+        console.print(f"[red]error:[/] {missing}")
+        raise typer.Exit(2)
+    from llmhrc.robot.ros2.bridge import SimBridge
+    from llmhrc.robot.ros2.mapping import Ros2Mapping
+    from llmhrc.runtime.setup import sim_task
+
+    robot, _ = sim_task(task, seed)
+    bridge = SimBridge(robot, Ros2Mapping.load(), task=task, seed=seed, max_speed=max_speed)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: bridge.shutdown())
+    console.print(
+        f"serving {task} (seed {seed}) as a ROS 2 robot on domain {os.environ.get('ROS_DOMAIN_ID', '0')}; Ctrl-C stops"
+    )
+    try:
+        bridge.run()
+    finally:
+        robot.close()

@@ -16,6 +16,8 @@ from llmhrc.core.goals import Goal, Predicate
 from llmhrc.runtime.perceive import Perceiver, ScanPerceiver, TruthPerceiver
 
 if TYPE_CHECKING:
+    from llmhrc.robot.base import Robot
+    from llmhrc.robot.ros2.mirror import SimMirror
     from llmhrc.robot.sim.robot import SimConfig, SimHSR
 
 DETECTORS = ("yolo", "segmentation", "truth")
@@ -157,3 +159,87 @@ def sim_robot(config: SessionConfig) -> SimHSR:
         raise SessionError(f"unknown task {config.task!r}; tasks: {', '.join(TASKS)}")
     spec = TASKS[config.task].scene_spec(config.seed) if config.task else kitchen.generate(config.seed)
     return SimHSR(spec, SimConfig(render_hz=config.render_hz))
+
+
+ROBOTS = ("sim", "ros2")
+
+
+@dataclass
+class RealTaskWorld:
+    """What is known of a task on a real robot beyond perception: nothing. Doors and knobs are
+    taken as shut and off, and the goal is not observed (a run that finishes every step is done)."""
+
+    def facts(self) -> tuple[Predicate, ...]:
+        return ()
+
+    def open_doors(self) -> tuple[str, ...]:
+        return ()
+
+    def task_goal(self, command: str, scene: Scene) -> Goal:
+        return ()
+
+    def goal_holds(self, goal: Goal) -> tuple[bool, str]:
+        return True, "every step succeeded; the goal itself is not observed on a real robot"
+
+    def known_scene(self) -> Scene:
+        return Scene(())
+
+
+def ros2_task(task: str | None = None) -> tuple[Robot, TaskWorld]:
+    """The ROS 2 robot of ``[robot.ros2]`` and its task world: where the robot is ``llmhrc sim
+    ros2-bridge``, the bridge's simulator rebuilt from its state topic (its task, goal and truth);
+    else ``RealTaskWorld``. The caller closes the robot.
+
+    Raises:
+        SessionError: ROS 2 is not installed, or the robot did not come up (the message says what to do).
+    """
+    from llmhrc.robot.ros2.link import RobotLinkError
+
+    try:
+        from llmhrc.robot.ros2.mirror import SimMirror
+        from llmhrc.robot.ros2.robot import Ros2Robot
+
+        robot = Ros2Robot()
+    except RobotLinkError as e:
+        raise SessionError(str(e)) from None
+    try:
+        mirror = SimMirror(robot.link, timeout=2.0)
+    except RobotLinkError:
+        return robot, RealTaskWorld()
+    if task is not None and mirror.task != task:
+        robot.close()
+        raise SessionError(
+            f"the bridge serves task {mirror.task!r} (seed {mirror.seed}), not {task!r}: start it with "
+            f"`llmhrc sim ros2-bridge --task {task}` or leave --task out"
+        )
+    robot.world = mirror.world  # type: ignore[attr-defined]  # the scripted demonstrator sees the kitchen
+    robot.on_tick.append(mirror.sync)  # kept in step while the robot moves
+    return robot, MirrorTaskWorld(robot, mirror)
+
+
+class MirrorTaskWorld:
+    """``SimTaskWorld`` on the bridge's simulator as its state topic shows it (synced before each read)."""
+
+    def __init__(self, robot: Robot, mirror: SimMirror) -> None:
+        self._robot, self._mirror = robot, mirror
+        self.task = mirror.task
+        self._sim = SimTaskWorld(mirror, mirror.task)  # type: ignore[arg-type]  # it reads .world only
+
+    def _synced(self) -> SimTaskWorld:
+        self._mirror.sync(after=self._robot.time)
+        return self._sim
+
+    def facts(self) -> tuple[Predicate, ...]:
+        return self._synced().facts()
+
+    def open_doors(self) -> tuple[str, ...]:
+        return self._sim.open_doors()
+
+    def task_goal(self, command: str, scene: Scene) -> Goal:
+        return self._sim.task_goal(command, scene)
+
+    def goal_holds(self, goal: Goal) -> tuple[bool, str]:
+        return self._synced().goal_holds(goal)
+
+    def known_scene(self) -> Scene:
+        return self._synced().known_scene()

@@ -35,6 +35,7 @@ from llmhrc.robot.base import Robot
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimConfig, SimHSR
 from llmhrc.robot.sim.tasks import TASKS
+from llmhrc.robot.sim.world import World
 from llmhrc.runtime.sequence import CallRecord, run_subtasks, target_frame
 from llmhrc.runtime.setup import SimTaskWorld, TaskWorld
 from llmhrc.skills.dmp_library import DMPLibrary, StoredSkill
@@ -237,12 +238,13 @@ def make_demonstrator(kind: str, robot: object, task: TeachTask, seed: int, rate
         DemonstrationError: the scripted demonstrator asked of a robot that is not the simulator.
     """
     if kind == "scripted":
-        if not isinstance(robot, SimHSR):
+        world = getattr(robot, "world", None)  # the simulator's, or the ROS 2 bridge's mirrored
+        if not isinstance(world, World):
             raise DemonstrationError(
                 "the scripted demonstrator teaches the simulator only (it reads the simulated world); "
                 "teach this robot with the browser or keyboard demonstrator"
             )
-        return ScriptedDemonstrator(robot.world, task.id, seed=seed, rate_hz=rate_hz)
+        return ScriptedDemonstrator(world, task.id, seed=seed, rate_hz=rate_hz)
     if kind == "keyboard":
         return KeyboardTeleoperator()
     raise ValueError(f"unknown demonstrator {kind!r}; use one of {', '.join(DEMONSTRATORS)}")

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmhrc.core import LlmhrcError, Pose
-from llmhrc.robot.sim.robot import WORKSPACE
+from llmhrc.robot.sim.motions import WORKSPACE
 
 Bounds = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
 

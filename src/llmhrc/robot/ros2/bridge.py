@@ -1,0 +1,404 @@
+"""The simulated HSR served as a ROS 2 robot, on exactly the interface ``Ros2Robot`` expects.
+
+``llmhrc sim ros2-bridge`` runs this: the MuJoCo kitchen's physics in one thread; joint states and
+odometry at 100 Hz and RGB-D with CameraInfo at 10 Hz; ``FollowJointTrajectory`` servers for the
+arm, the head and the omni base and a ``GripperCommand`` server, which drive the simulator's joint
+servos as ros2_control's controllers drive a real robot's (a new goal replaces the one running;
+a cancelled goal holds where the joints are). Messages are stamped with simulated time, which runs
+at real time while the robot is idle and up to ``max_speed`` times faster while a goal runs.
+
+The simulator also publishes its whole state (``STATE_TOPIC``, JSON: the task, the seed, qpos and
+the door latches), from which a client rebuilds the same world to check the task's goal and to let
+the scripted demonstrator see the kitchen (``mirror``). A real robot has no such topic.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from llmhrc.core.plan import GRIPPER_MAX_WIDTH
+from llmhrc.robot.ros2.convert import fill_image, set_stamp, stamp_seconds
+from llmhrc.robot.ros2.dds import prepare_environment
+from llmhrc.robot.ros2.mapping import ARM, BASE, HEAD, Ros2Mapping
+from llmhrc.robot.sim.robot import STEPS_PER_TICK, SimHSR
+
+STATE_TOPIC = "/llmhrc_sim/state"
+CAMERA_PERIOD = 0.1  # seconds, simulated and wall: RGB-D at 10 Hz
+STATE_PERIOD = 0.02
+STATE_WALL_PERIOD = 0.01
+JOINTS_WALL_PERIOD = 0.005  # faster than real time, joint states at most this often (wall seconds)
+GRIPPER_S = 0.6  # the gripper's goals take this long (the simulator's gripper_control settles as long)
+
+
+@dataclass
+class _Goal:
+    handle: Any
+    joints: tuple[str, ...]  # ours
+    points: list[tuple[float, np.ndarray]]
+    start_q: np.ndarray
+    t0: float | None = None  # simulated time it started
+    done: threading.Event = field(default_factory=threading.Event)
+    status: str = ""  # succeeded, aborted, canceled
+    detail: str = ""
+
+
+@dataclass
+class _GripGoal:
+    handle: Any
+    width: float
+    effort: float
+    t0: float | None = None
+    done: threading.Event = field(default_factory=threading.Event)
+    status: str = ""
+    position: float = 0.0
+    stalled: bool = False
+
+
+class SimBridge:
+    """Serve ``robot`` over ROS 2 as ``mapping`` names it; ``run`` until ``shutdown``.
+
+    Args:
+        robot: the simulated HSR (its scene, task and seed already set up).
+        task, seed: published on the state topic, so that a client can rebuild the same kitchen.
+        max_speed: at most this many simulated seconds per wall second while a goal runs.
+    """
+
+    def __init__(
+        self,
+        robot: SimHSR,
+        mapping: Ros2Mapping | None = None,
+        *,
+        task: str | None = None,
+        seed: int = 0,
+        max_speed: float = 10.0,
+    ) -> None:
+        prepare_environment()
+        import rclpy
+        from control_msgs.action import FollowJointTrajectory, GripperCommand
+        from nav_msgs.msg import Odometry
+        from rclpy.action import ActionServer, CancelResponse, GoalResponse
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.context import Context
+        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import CameraInfo, Image, JointState
+        from std_msgs.msg import String
+
+        self.robot = robot
+        self.mapping = m = mapping or Ros2Mapping()
+        self.task, self.seed, self.max_speed = task, seed, max_speed
+        self._msgs = {
+            "JointState": JointState,
+            "Odometry": Odometry,
+            "Image": Image,
+            "CameraInfo": CameraInfo,
+            "String": String,
+            "FJT": FollowJointTrajectory,
+            "Grip": GripperCommand,
+        }
+        self._lock = threading.Lock()
+        self._goals: dict[str, _Goal] = {}
+        self._grip: _GripGoal | None = None
+        self._stop = threading.Event()
+        self.frames: list[tuple[float, float]] = []  # (stamp, time.monotonic()) of each RGB-D pair sent
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = n = rclpy.create_node("llmhrc_sim_bridge", context=self.ctx)
+        rel = ReliabilityPolicy.RELIABLE if m.reliable else ReliabilityPolicy.BEST_EFFORT
+        qos = QoSProfile(depth=10, reliability=rel)
+        self._pub = {
+            "joints": n.create_publisher(JointState, m.name(m.joint_states), qos),
+            "odom": n.create_publisher(Odometry, m.name(m.odom), qos),
+            "rgb": n.create_publisher(Image, m.name(m.rgb), QoSProfile(depth=2, reliability=rel)),
+            "depth": n.create_publisher(Image, m.name(m.depth), QoSProfile(depth=2, reliability=rel)),
+            "info": n.create_publisher(CameraInfo, m.name(m.camera_info), qos),
+            "state": n.create_publisher(String, STATE_TOPIC, QoSProfile(depth=1, reliability=rel)),
+        }
+        group = ReentrantCallbackGroup()
+        self._servers = []
+        for key, action, joints in (
+            ("arm", m.arm_action, ARM),
+            ("head", m.head_action, HEAD),
+            ("base", m.base_action, BASE),
+        ):
+            self._servers.append(
+                ActionServer(
+                    n,
+                    FollowJointTrajectory,
+                    m.name(action),
+                    execute_callback=lambda gh, k=key: self._execute(k, gh),
+                    goal_callback=lambda req, j=joints: self._check_goal(req, j, GoalResponse),
+                    handle_accepted_callback=lambda gh, k=key, j=joints: self._accept(k, j, gh),
+                    cancel_callback=lambda gh, k=key: self._cancel(k, gh, CancelResponse),
+                    callback_group=group,
+                )
+            )
+        self._servers.append(
+            ActionServer(
+                n,
+                GripperCommand,
+                m.name(m.gripper_action),
+                execute_callback=self._execute_grip,
+                handle_accepted_callback=self._accept_grip,
+                cancel_callback=lambda gh: self._cancel_grip(gh, CancelResponse),
+                callback_group=group,
+            )
+        )
+        self._executor = MultiThreadedExecutor(num_threads=4, context=self.ctx)
+        self._executor.add_node(n)
+        self._spin = threading.Thread(target=self._executor.spin, name="bridge-ros", daemon=True)
+        self._spin.start()
+        self._names = {ours: m.joint(ours) for ours in (*BASE, *ARM, *HEAD, "gripper")}
+
+    # ------------------------------------------------------------------ goals (executor threads)
+
+    def _check_goal(self, request: Any, joints: tuple[str, ...], response: Any) -> Any:
+        names = list(request.trajectory.joint_names)
+        want = {self._names[j] for j in joints}
+        pts = request.trajectory.points
+        if set(names) != want or not pts or any(len(p.positions) != len(names) for p in pts):
+            return response.REJECT
+        if any(not np.all(np.isfinite(p.positions)) for p in pts):
+            return response.REJECT
+        return response.ACCEPT
+
+    def _accept(self, key: str, joints: tuple[str, ...], handle: Any) -> None:
+        req = handle.request.trajectory
+        order = [list(req.joint_names).index(self._names[j]) for j in joints]
+        pts = [(stamp_seconds(p.time_from_start), np.asarray(p.positions, float)[order]) for p in req.points]
+        with self._lock:
+            old = self._goals.get(key)
+            if old is not None:
+                old.status, old.detail = "aborted", "replaced by a new goal"
+                old.done.set()
+            self._goals[key] = _Goal(handle, joints, pts, self._ctrl(joints))
+        handle.execute()
+
+    def _execute(self, key: str, handle: Any) -> Any:
+        fjt = self._msgs["FJT"]
+        with self._lock:
+            goal = next((g for g in self._goals.values() if g.handle is handle), None)
+        result = fjt.Result()
+        if goal is None:
+            handle.abort()
+            return result
+        while not goal.done.wait(0.05):
+            if self._stop.is_set():
+                goal.status, goal.detail = "aborted", "the bridge is shutting down"
+                break
+        result.error_string = goal.detail
+        if goal.status == "succeeded":
+            handle.succeed()
+        elif goal.status == "canceled":
+            handle.canceled()
+        else:
+            result.error_code = fjt.Result.PATH_TOLERANCE_VIOLATED if "tolerance" in goal.detail else -1
+            handle.abort()
+        return result
+
+    def _cancel(self, key: str, handle: Any, response: Any) -> Any:
+        with self._lock:  # hold at once, so that the acknowledgement means the joints hold
+            goal = self._goals.get(key)
+            if goal is not None and goal.handle is handle:
+                self._hold(goal.joints)
+                del self._goals[key]
+                goal.status = "canceled"
+                goal.done.set()
+        return response.ACCEPT
+
+    def _accept_grip(self, handle: Any) -> None:
+        cmd = handle.request.command
+        width = float(np.clip(cmd.position / self.mapping.gripper_scale, 0.0, GRIPPER_MAX_WIDTH))
+        with self._lock:
+            if self._grip is not None:
+                self._grip.status = "aborted"
+                self._grip.done.set()
+            self._grip = _GripGoal(handle, width, float(cmd.max_effort) or 25.0)
+        handle.execute()
+
+    def _execute_grip(self, handle: Any) -> Any:
+        grip = self._msgs["Grip"]
+        with self._lock:
+            goal = self._grip if self._grip is not None and self._grip.handle is handle else None
+        result = grip.Result()
+        if goal is None:
+            handle.abort()
+            return result
+        while not goal.done.wait(0.05):
+            if self._stop.is_set():
+                goal.status = "aborted"
+                break
+        result.position = goal.position * self.mapping.gripper_scale
+        result.stalled, result.reached_goal = goal.stalled, goal.status == "succeeded" and not goal.stalled
+        result.effort = goal.effort
+        {"succeeded": handle.succeed, "canceled": handle.canceled}.get(goal.status, handle.abort)()
+        return result
+
+    def _cancel_grip(self, handle: Any, response: Any) -> Any:
+        with self._lock:
+            g = self._grip
+            if g is not None and g.handle is handle:
+                self._grip = None
+                g.status = "canceled"
+                g.done.set()
+        return response.ACCEPT
+
+    # ------------------------------------------------------------------ physics (the run thread)
+
+    def _ctrl(self, joints: tuple[str, ...]) -> np.ndarray:
+        w = self.robot.world
+        return np.array([w.data.ctrl[w.act[j]] for j in joints])
+
+    def _hold(self, joints: tuple[str, ...]) -> None:
+        w = self.robot.world
+        for j in joints:
+            w.data.ctrl[w.act[j]] = w.joint(j)
+        if "arm_lift" in joints:
+            w.data.ctrl[w.act["torso_lift"]] = 0.5 * w.joint("arm_lift")
+
+    def _apply(self, t: float) -> None:
+        w = self.robot.world
+        for key, g in list(self._goals.items()):
+            if g.t0 is None:
+                g.t0 = t
+            s = t - g.t0
+            q = _setpoint(g.start_q, g.points, s)
+            for j, v in zip(g.joints, q):
+                w.data.ctrl[w.act[j]] = v
+            if "arm_lift" in g.joints:
+                w.data.ctrl[w.act["torso_lift"]] = 0.5 * q[g.joints.index("arm_lift")]
+            if s >= g.points[-1][0]:
+                g.status = "succeeded"
+                del self._goals[key]
+                g.done.set()
+        g = self._grip
+        if g is not None:
+            if g.t0 is None:
+                g.t0 = t
+                act = w.act["gripper"]
+                w.model.actuator_forcerange[act] = (-g.effort, g.effort)
+                w.data.ctrl[act] = g.width / 2.0
+            if t - g.t0 >= GRIPPER_S:
+                width = self.robot.gripper_width()
+                touched = w.finger_contacts()
+                both = set.intersection(*touched.values()) if touched else set()
+                g.position, g.stalled = width, bool(both) and abs(width - g.width) > 0.002
+                g.status = "succeeded"
+                self._grip = None
+                g.done.set()
+
+    def run(self) -> None:
+        """Step the simulation and publish until ``shutdown`` (or Ctrl-C)."""
+        robot = self.robot
+        last_cam = last_cam_wall = -1e9
+        last_state = -1e9
+        last_joints_wall = last_state_wall = -1e9
+        wall0, sim0 = time.monotonic(), robot.time
+        try:
+            while not self._stop.is_set():
+                with self._lock:
+                    busy = bool(self._goals) or self._grip is not None
+                    self._apply(robot.time)
+                    robot.world.step(STEPS_PER_TICK)
+                    t = robot.time
+                    now = time.monotonic()
+                    if now - last_joints_wall >= JOINTS_WALL_PERIOD:
+                        last_joints_wall = now
+                        self._publish_state(t)
+                    if t - last_state >= STATE_PERIOD and now - last_state_wall >= STATE_WALL_PERIOD:
+                        last_state, last_state_wall = t, now
+                        self._publish_world(t)
+                    if t - last_cam >= CAMERA_PERIOD - 1e-9 and now - last_cam_wall >= CAMERA_PERIOD:
+                        last_cam, last_cam_wall = t, now
+                        self._publish_camera(t)
+                # pace: real time when idle, at most max_speed x real time while a goal runs
+                speed = self.max_speed if busy else 1.0
+                ahead = (t - sim0) / speed - (time.monotonic() - wall0)
+                if ahead > 0:
+                    time.sleep(min(ahead, 0.05))
+                if busy != (bool(self._goals) or self._grip is not None) or abs(ahead) > 0.5:
+                    wall0, sim0 = time.monotonic(), t  # re-anchor the pacing when the speed changes
+        finally:
+            self._close()
+
+    def shutdown(self) -> None:
+        self._stop.set()
+
+    def _close(self) -> None:
+        try:
+            self._executor.shutdown(timeout_sec=1.0)
+        finally:
+            self.node.destroy_node()
+            self.ctx.try_shutdown()
+
+    # ------------------------------------------------------------------ publishing
+
+    def _publish_state(self, t: float) -> None:
+        w = self.robot.world
+        msg = self._msgs["JointState"]()
+        set_stamp(msg.header.stamp, t)
+        names = [*ARM, *HEAD]
+        msg.name = [self._names[n] for n in (*names, "gripper")]
+        msg.position = [float(w.joint(n)) for n in names] + [self.robot.gripper_width() * self.mapping.gripper_scale]
+        self._pub["joints"].publish(msg)
+        x, y, yaw = w.base_pose()
+        od = self._msgs["Odometry"]()
+        set_stamp(od.header.stamp, t)
+        od.header.frame_id, od.child_frame_id = "odom", "base_footprint"
+        od.pose.pose.position.x, od.pose.pose.position.y = float(x), float(y)
+        od.pose.pose.orientation.z, od.pose.pose.orientation.w = float(np.sin(yaw / 2)), float(np.cos(yaw / 2))
+        self._pub["odom"].publish(od)
+
+    def _publish_camera(self, t: float) -> None:
+        frame = self.robot.camera_frame()
+        msgs = self._msgs
+        for key, arr in (("rgb", frame.rgb), ("depth", frame.depth)):
+            img = msgs["Image"]()
+            set_stamp(img.header.stamp, t)
+            img.header.frame_id = "head_rgbd_sensor_rgb_frame"
+            fill_image(img, arr)
+            self._pub[key].publish(img)
+        info = msgs["CameraInfo"]()
+        set_stamp(info.header.stamp, t)
+        info.header.frame_id = "head_rgbd_sensor_rgb_frame"
+        info.height, info.width = frame.rgb.shape[:2]
+        info.k = [float(v) for v in frame.K.reshape(-1)]
+        info.distortion_model = "plumb_bob"
+        info.d = [0.0] * 5
+        self._pub["info"].publish(info)
+        self.frames.append((t, time.monotonic()))
+        del self.frames[:-10000]
+
+    def _publish_world(self, t: float) -> None:
+        w = self.robot.world
+        msg = self._msgs["String"]()
+        msg.data = json.dumps(
+            {
+                "task": self.task,
+                "seed": self.seed,
+                "time": t,
+                "qpos": [round(float(v), 7) for v in w.data.qpos],
+                "latches": {k: [v.latched, v.popped] for k, v in w.latches.items()},
+            }
+        )
+        self._pub["state"].publish(msg)
+
+
+def _setpoint(start: np.ndarray, points: list[tuple[float, np.ndarray]], s: float) -> np.ndarray:
+    """The set-point ``s`` seconds into a trajectory from ``start``: linear between points, and smooth
+    (the simulator's own single moves) where the trajectory is one point."""
+    t_prev, q_prev = 0.0, start
+    for t, q in points:
+        if s < t:
+            f = (s - t_prev) / max(t - t_prev, 1e-9)
+            if len(points) == 1:
+                f = f * f * (3 - 2 * f)
+            return q_prev + (q - q_prev) * f
+        t_prev, q_prev = t, q
+    return points[-1][1]

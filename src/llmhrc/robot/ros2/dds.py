@@ -1,0 +1,36 @@
+"""The DDS set-up llmhrc runs ROS 2 with, applied before rclpy is first imported.
+
+A 640×480 RGB frame (921,600 bytes) exceeds Fast DDS's default 512 KiB shared-memory segment and
+goes over fragmented UDP instead (~14 ms, and most frames lost with best-effort QoS); the profile
+shipped here gives shared memory an 8 MiB segment. A profile the user set
+(``FASTDDS_DEFAULT_PROFILES_FILE``) is kept.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+
+PROFILE = "fastdds_shm.xml"
+
+
+def prepare_environment() -> None:
+    """Point Fast DDS at the shipped profile unless one is set; choose Fast DDS unless one is chosen."""
+    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    if "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
+        os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(resources.files(__package__) / PROFILE)
+
+
+def ros_available() -> str | None:
+    """None when rclpy and the message packages import; else what is missing and how to install it."""
+    try:
+        import control_msgs.action  # noqa: F401
+        import nav_msgs.msg  # noqa: F401
+        import rclpy  # noqa: F401
+        import sensor_msgs.msg  # noqa: F401
+    except ImportError as e:
+        return (
+            f"ROS 2 is not installed in this environment ({e.name or e}); install it with `make ros2` "
+            "(the `ros2` extra and the control_msgs interfaces)"
+        )
+    return None

@@ -1,0 +1,257 @@
+"""The robot over ROS 2: the simulator served by `llmhrc sim ros2-bridge` in another process, driven
+by ``Ros2Robot`` over real DDS (loopback discovery, a domain per test, an own network namespace
+where the machine allows it)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from llmhrc.core import Failure
+from llmhrc.core.config import ConfigError
+from llmhrc.robot.ros2.convert import MessageError, image_array, timed_points
+from llmhrc.robot.ros2.dds import ros_available
+from llmhrc.robot.ros2.mapping import HSR_JOINTS, Ros2Mapping
+
+LLMHRC = str(Path(sys.executable).with_name("llmhrc"))
+MISSING = ros_available()
+needs_ros = pytest.mark.skipif(
+    MISSING is not None and os.environ.get("LLMHRC_SKIP_ROS2") == "1", reason=f"LLMHRC_SKIP_ROS2=1: {MISSING}"
+)
+
+
+def _domain() -> int:
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")
+    _domain.n = getattr(_domain, "n", 0) + 1  # type: ignore[attr-defined]
+    return 20 + (int(worker or 0) * 40 + _domain.n * 3 + os.getpid()) % 80  # type: ignore[attr-defined]
+
+
+@pytest.fixture
+def ros_env(monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+    """A DDS domain of this test's own, discovery on loopback only."""
+    if MISSING is not None:
+        pytest.fail(f"{MISSING} (make test installs it; LLMHRC_SKIP_ROS2=1 skips these tests)")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(_domain()))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return dict(os.environ)
+
+
+class Bridge:
+    """`llmhrc sim ros2-bridge` as a child process, stopped by its PID."""
+
+    def __init__(self, env: dict[str, str], task: str = "warm_up_apple", seed: int = 0) -> None:
+        self.proc = subprocess.Popen(
+            [LLMHRC, "sim", "ros2-bridge", "--task", task, "--seed", str(seed)],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+
+    def kill(self, sig: int = signal.SIGKILL) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=5)
+
+
+@pytest.fixture
+def bridge(ros_env: dict[str, str]):
+    b = Bridge(ros_env)
+    yield b
+    b.kill(signal.SIGTERM)
+
+
+def _connect():
+    from llmhrc.runtime.setup import ros2_task
+
+    return ros2_task()
+
+
+# ---------------------------------------------------------------------- without a robot
+
+
+def test_mapping_reads_robot_ros2_and_refuses_unknown_keys(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = tmp_path / "config.toml"
+    cfg.write_text('[robot.ros2]\nnamespace = "/hsrb"\nspeed = 0.5\njoints = { arm_lift = "torso_joint" }\n')
+    monkeypatch.setenv("LLMHRC_CONFIG", str(cfg))
+    monkeypatch.setenv("LLMHRC_ROS2_ODOM", "/base/odom")
+    m = Ros2Mapping.load()
+    assert m.name(m.joint_states) == "/hsrb/joint_states" and m.name(m.odom) == "/base/odom"
+    assert m.speed == 0.5 and m.joint("arm_lift") == "torso_joint" and m.joint("arm_flex") == HSR_JOINTS["arm_flex"]
+    cfg.write_text('[robot.ros2]\njoint_state = "js"\n')
+    with pytest.raises(ConfigError, match=r"joint_state in .* is not a setting"):
+        Ros2Mapping.load()
+    cfg.write_text('[robot.ros2]\njoints = { elbow = "e" }\n')
+    with pytest.raises(ConfigError, match="unknown joints"):
+        Ros2Mapping.load()
+
+
+class _Img:
+    def __init__(self, arr: np.ndarray, enc: str, data: bytes | None = None) -> None:
+        self.height, self.width = arr.shape[:2]
+        self.encoding, self.is_bigendian = enc, 0
+        self.step = arr.strides[0]
+        self.data = arr.tobytes() if data is None else data
+
+
+def test_images_read_back_in_every_encoding_and_short_data_is_an_error() -> None:
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (4, 5, 3), dtype=np.uint8)
+    assert np.array_equal(image_array(_Img(rgb, "rgb8")), rgb)
+    assert np.array_equal(image_array(_Img(rgb[..., ::-1].copy(), "bgr8")), rgb)
+    depth = rng.random((4, 5)).astype(np.float32)
+    assert np.array_equal(image_array(_Img(depth, "32FC1")), depth)
+    mm = (depth * 1000).astype(np.uint16)
+    assert np.allclose(image_array(_Img(mm, "16UC1")), mm / 1000.0)
+    with pytest.raises(MessageError, match="too short"):
+        image_array(_Img(rgb, "rgb8", data=rgb.tobytes()[:-1]))
+    with pytest.raises(MessageError, match="not one of"):
+        image_array(_Img(rgb, "yuv422"))
+
+
+def test_trajectory_timing_and_the_rest_after_a_pause() -> None:
+    from llmhrc.robot.ros2.bridge import _setpoint
+    from llmhrc.robot.ros2.robot import _rest
+
+    pts = timed_points([np.array([1.0]), np.array([3.0])], [1.0, 2.0])
+    assert [t for t, _ in pts] == [1.0, 3.0]
+    start = np.array([0.0])
+    assert _setpoint(start, pts, 0.5)[0] == pytest.approx(0.5) and _setpoint(start, pts, 2.0)[0] == pytest.approx(2.0)
+    assert _setpoint(start, pts, 9.0)[0] == 3.0
+    one = [(2.0, np.array([1.0]))]
+    assert _setpoint(start, one, 0.5)[0] == pytest.approx(0.15625)  # smooth, as the simulator's single moves
+    # 1.5 s into [(1 s, 1), (3 s, 3)], paused at 1.2: the point left is 1.8 away at 1 rad/s
+    rest = _rest({"head": pts}, 1.5, {"head": np.array([1.2])}, np.ones(8))
+    assert [(round(t, 6), float(q[0])) for t, q in rest["head"]] == [(1.8, 3.0)]
+    assert _rest({"head": pts}, 3.5, {"head": np.array([3.0])}, np.ones(8)) == {}
+
+
+# ---------------------------------------------------------------------- over DDS
+
+
+@needs_ros
+def test_missing_robot_is_a_clear_error_and_nothing_hangs(ros_env: dict[str, str], monkeypatch) -> None:
+    from llmhrc.runtime.setup import SessionError
+
+    monkeypatch.setenv("LLMHRC_ROS2_READY_TIMEOUT_S", "2")
+    t0 = time.monotonic()
+    with pytest.raises(SessionError, match="did not come up within 2 s: no joint states"):
+        _connect()
+    assert time.monotonic() - t0 < 15
+
+
+@needs_ros
+def test_stop_mid_motion_over_ros_holds_within_100_ms(bridge: Bridge) -> None:
+    robot, world = _connect()
+    try:
+        scene = world.known_scene()
+        latencies = []
+        for target in ("apple", "init", "microwave_handle"):  # three stops: their median (shared cores)
+            out: list = []
+            th = threading.Thread(target=lambda t=target, o=out: o.append(robot.move_to_position(t, scene)))
+            th.start()
+            time.sleep(0.4)  # under way
+            asked = time.perf_counter()
+            robot.stop_event.set()
+            th.join(20)
+            assert out and out[0].failure is Failure.STOPPED, out
+            latencies.append(robot.stop_observed_at() - asked)
+            held = robot.q()
+            time.sleep(0.3)
+            assert np.max(np.abs(robot.q() - held)) < 0.003  # it holds
+            robot.reset_stop()
+        assert float(np.median(latencies)) < 0.1, f"stops took {[round(x * 1000) for x in latencies]} ms"
+        assert robot.look_at("microwave", scene).ok  # and it moves again after a reset
+    finally:
+        robot.close()
+
+
+@needs_ros
+def test_bridge_killed_mid_motion_is_a_clear_failure_not_a_hang(bridge: Bridge) -> None:
+    robot, world = _connect()
+    try:
+        scene = world.known_scene()
+        out: list = []
+        th = threading.Thread(target=lambda: out.append(robot.move_to_position("apple", scene)))
+        th.start()
+        time.sleep(0.3)
+        bridge.kill()
+        th.join(15)
+        assert not th.is_alive(), "the motion hung after the robot died"
+        assert out[0].failure is Failure.TIMEOUT and "stopped answering" in out[0].detail
+    finally:
+        robot.close()
+
+
+@needs_ros
+def test_camera_frame_over_ros_is_posed_as_the_simulator_sees_it(bridge: Bridge) -> None:
+    robot, world = _connect()
+    try:
+        assert robot.look_at("microwave", world.known_scene()).ok
+        frame = robot.camera_frame()
+        assert frame.rgb.shape == (480, 640, 3) and frame.depth.shape == (480, 640)
+        assert float(np.median(frame.depth[frame.depth > 0])) > 0.3
+        w = world._mirror.world  # the bridge's simulator as its state topic shows it
+        world._mirror.sync(after=robot.time)
+        cam = w.model.camera("head_rgbd").id
+        assert np.linalg.norm(frame.T_cw[:3, 3] - w.data.cam_xpos[cam]) < 0.01
+    finally:
+        robot.close()
+
+
+def _netns_prefix() -> list[str]:
+    """``unshare -n`` with loopback up, where this machine allows it (root); else nothing."""
+    if os.geteuid() != 0 or not shutil.which("unshare") or not shutil.which("ip"):
+        return []
+    ok = subprocess.run(["unshare", "-n", "sh", "-c", "ip link set lo up"], capture_output=True, timeout=10)
+    return ["unshare", "-n"] if ok.returncode == 0 else []
+
+
+def _in_two_processes(env: dict[str, str], task: str, command: str, library: Path, runs: Path) -> dict:
+    """The bridge in one process, `llmhrc run --robot ros2 COMMAND --yes --json` in another, both in
+    one private network namespace where possible; the run's JSON outcome."""
+    script = (
+        f"ip link set lo up 2>/dev/null; {LLMHRC} sim ros2-bridge --task {task} --seed 0 & B=$!; "
+        f'{LLMHRC} run --robot ros2 "{command}" --yes --json --library {library} --runs-dir {runs}; R=$?; '
+        "kill $B; wait $B; exit $R"
+    )
+    proc = subprocess.run(
+        [*_netns_prefix(), "bash", "-c", script], env=env, capture_output=True, text=True, timeout=540
+    )
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    assert lines, f"no outcome (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return json.loads(lines[-1])
+
+
+@needs_ros
+def test_warm_up_apple_over_ros2_on_yolo_holds_in_the_simulator(ros_env: dict[str, str], tmp_path: Path) -> None:
+    out = _in_two_processes(ros_env, "warm_up_apple", "warm up the apple", tmp_path / "lib.sqlite", tmp_path)
+    assert out["final"] == "done" and out["success"], out.get("reason")
+
+
+@needs_ros
+def test_a_skill_taught_over_ros_is_replayed_over_ros(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """Roast the apple: the oven's door cannot be opened with the basic library, so the run stops for
+    help; the scripted person teaches it through Ros2Robot (servoing, recorded from joint states),
+    the skill is saved and the run resumes with dmp_publish over ROS."""
+    lib = tmp_path / "lib.sqlite"
+    out = _in_two_processes(ros_env, "roast_apple", "roast the apple", lib, tmp_path)
+    assert out["final"] == "done" and out["success"], out.get("reason")
+    from llmhrc.skills.dmp_library import DMPLibrary
+
+    with DMPLibrary.open(lib) as library:
+        assert any("oven" in s.name for s in library.skills())
