@@ -47,7 +47,7 @@ from importlib import metadata
 from pip._vendor.packaging.requirements import Requirement
 
 
-def satisfied(req, extra=""):
+def satisfied(req):
     try:
         dist = metadata.distribution(req.name)
     except metadata.PackageNotFoundError:
@@ -124,10 +124,11 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$fingerprint" ] && check >/dev/null
   exit 0
 fi
 
-# where the Python package goes: this venv's site-packages, relative to the prefix (ament's own
-# guess uses the distribution's scheme, e.g. Debian's local/lib/python3.X/dist-packages)
+# where the Python package goes: this venv's own site-packages, relative to the prefix, rather
+# than ament's guess from the interpreter's install schemes (outside a venv Debian's would be
+# local/lib/python3.X/dist-packages)
 py_install_dir=$("$py" -c "import os, sys, sysconfig; print(os.path.relpath(sysconfig.get_paths()['purelib'], sys.prefix))")
-# a build directory configured for another source tree or interpreter is rebuilt from scratch
+# a build directory configured for another source tree (a moved checkout) starts again
 if [ -f "$build/CMakeCache.txt" ] && ! grep -qxF "CMAKE_HOME_DIRECTORY:INTERNAL=$src" "$build/CMakeCache.txt"; then
   rm -rf "$build"
 fi

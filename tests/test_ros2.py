@@ -33,7 +33,7 @@ needs_ros = pytest.mark.skipif(
 def _domain() -> int:
     worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")
     _domain.n = getattr(_domain, "n", 0) + 1  # type: ignore[attr-defined]
-    return 20 + (int(worker or 0) * 40 + _domain.n * 3 + os.getpid()) % 80  # type: ignore[attr-defined]
+    return 1 + (int(worker or 0) * 29 + _domain.n * 3 + os.getpid()) % 59  # claim_domain takes 60-101  # type: ignore[attr-defined]
 
 
 @pytest.fixture
@@ -170,9 +170,12 @@ def test_stop_mid_motion_over_ros_holds_within_100_ms(bridge: Bridge) -> None:
             th.join(20)
             assert out and out[0].failure is Failure.STOPPED, out
             latencies.append(robot.stop_observed_at() - asked)
+            at_stop = robot.q()
+            time.sleep(0.3)  # the base brakes from up to 0.2 m/s
             held = robot.q()
-            time.sleep(0.3)
-            assert np.max(np.abs(robot.q() - held)) < 0.003  # it holds
+            assert np.max(np.abs(held - at_stop)) < 0.03
+            time.sleep(0.5)
+            assert np.max(np.abs(robot.q() - held)) < 0.002  # and then holds
             robot.reset_stop()
         assert float(np.median(latencies)) < 0.1, f"stops took {[round(x * 1000) for x in latencies]} ms"
         assert robot.look_at("microwave", scene).ok  # and it moves again after a reset
@@ -255,3 +258,95 @@ def test_a_skill_taught_over_ros_is_replayed_over_ros(ros_env: dict[str, str], t
 
     with DMPLibrary.open(lib) as library:
         assert any("oven" in s.name for s in library.skills())
+
+
+@needs_ros
+def test_the_bridge_puts_its_simulator_back_to_a_snapshot(bridge: Bridge) -> None:
+    from llmhrc.robot.abilities import Snapshots
+    from llmhrc.robot.ros2.sim_robot import Ros2SimRobot
+
+    robot, world = _connect()
+    try:
+        assert isinstance(robot, Ros2SimRobot) and isinstance(robot, Snapshots)
+        scene = world.known_scene()
+        before, pose = robot.snapshot(), robot.end_effector_pose().p
+        assert robot.move_to_position("apple", scene).ok
+        assert robot.gripper_control("close").ok and robot.held is not None
+        assert np.linalg.norm(robot.end_effector_pose().p - pose) > 0.3
+        robot.restore(before)
+        assert robot.held is None  # what this side knew is put back too
+        assert np.linalg.norm(robot.end_effector_pose().p - pose) < 0.005
+        assert robot.look_at("microwave", scene).ok  # and it moves on from there
+        with pytest.raises(TypeError, match="snapshot of this robot"):
+            robot.restore(object())
+    finally:
+        robot.close()
+
+
+def test_a_bad_start_fact_for_the_bridge_is_a_usage_error(ros_env: dict[str, str]) -> None:
+    p = subprocess.run([LLMHRC, "sim", "ros2-bridge", "--start", "inside(apple"], env=ros_env, capture_output=True,
+                       text=True, timeout=60)  # fmt: skip
+    assert p.returncode == 2 and "--start" in p.stderr
+
+
+@needs_ros
+def test_eval_over_ros2_runs_each_trial_through_its_own_bridge(ros_env: dict[str, str], tmp_path: Path) -> None:
+    p = subprocess.run(
+        [LLMHRC, "eval", "--tasks", "warm_up_apple", "--trials", "1", "--without-hrc-trials", "0", "--workers", "1",
+         "--detector", "yolo", "--robot", "ros2", "--out", str(tmp_path)],
+        env=ros_env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "trials.csv").open()))
+    assert len(rows) == 1 and rows[0]["success"] in ("True", "1", "true"), {
+        k: rows[0][k] for k in ("failure", "detail")
+    }
+
+
+@needs_ros
+def test_a_pause_over_ros_holds_the_robot_and_resume_finishes_the_motion(bridge: Bridge) -> None:
+    from llmhrc.runtime.control import RunControl
+
+    robot, world = _connect()
+    try:
+        control = RunControl()
+        control.attach(robot)
+        scene = world.known_scene()
+        out: list = []
+        th = threading.Thread(target=lambda: out.append(robot.move_to_position("apple", scene)))
+        th.start()
+        time.sleep(0.4)
+        control.pause()
+        assert control.wait_held(5.0)
+        time.sleep(0.5)  # the controllers were cancelled: the robot stands
+        held = robot.q()
+        time.sleep(0.5)
+        assert np.max(np.abs(robot.q() - held)) < 0.002 and th.is_alive()
+        control.resume()
+        th.join(30)
+        assert out and out[0].ok, out
+        assert np.linalg.norm(robot.end_effector_pose().p - world.known_scene().get("apple").p) < 0.05
+    finally:
+        robot.close()
+
+
+@needs_ros
+def test_llmhrc_teach_over_ros2_learns_and_replays_the_skill(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """`llmhrc teach open_oven --robot ros2`: the first try fails, the bridge is put back to its
+    snapshot, the scripted person demonstrates through Ros2Robot, the DMPs are saved and the rest of
+    the sub-task runs with dmp_publish over ROS: the door is open in the bridge's simulator."""
+    b = Bridge(ros_env, task="open_oven", seed=2)
+    try:
+        p = subprocess.run(
+            [LLMHRC, "teach", "open_oven", "--robot", "ros2", "--seed", "2", "--json", "--library", str(tmp_path / "l.sqlite")],
+            env=ros_env, capture_output=True, text=True, timeout=400,
+        )  # fmt: skip
+    finally:
+        b.kill(signal.SIGTERM)
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    assert lines, p.stdout[-2000:] + p.stderr[-2000:]
+    report = json.loads(lines[-1])
+    assert report["taught"] and report["success"], report
+    assert report["sequence"][:2] == ["dmp_publish(open_oven_handle)", "dmp_publish(open_oven_handle_ex)"]

@@ -103,7 +103,8 @@ RobotOpt = Annotated[
     str,
     typer.Option(
         "--robot",
-        help="sim: the simulated HSR in this process; ros2: the robot [robot.ros2] names (or `llmhrc sim ros2-bridge`)",
+        help="sim: the simulated HSR in this process; ros2: the ROS 2 robot of config.toml's robot.ros2 table "
+        "(or `llmhrc sim ros2-bridge`)",
     ),
 ]
 Model = Annotated[str | None, typer.Option(help="model name at that server (env LLMHRC_LLM_MODEL)")]

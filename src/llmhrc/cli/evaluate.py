@@ -19,9 +19,11 @@ from llmhrc.cli.common import (
     MaxTokens,
     Mode,
     Model,
+    RobotOpt,
     Shots,
     SimilarityOpt,
     Threads,
+    check_robot,
     console,
     finite,
     progress_bar,
@@ -88,19 +90,24 @@ def eval_command(
     shots: Shots = None,
     similarity: SimilarityOpt = "minilm",
     max_tokens: MaxTokens = None,
+    robot: RobotOpt = "sim",
 ) -> None:
     """Run the paper's seven tasks (or your --commands) over randomised scenes: perception, planning,
     feasibility, execution.
 
     HRC tasks use skills taught once by the scripted demonstrator on seed 0 into a fresh library.
     Writes report.md (Tables I and II beside the paper's figures), trials.csv and plots into OUT.
-    The embedded LLM server is started once and shared by the workers.
+    The embedded LLM server is started once and shared by the workers. With --robot ros2 each trial
+    runs on the simulator served over ROS 2 (its own `llmhrc sim ros2-bridge` process and DDS
+    domain); the skills are still taught in process.
     """
     from llmhrc.core import LlmhrcError
     from llmhrc.evaluation.metrics import table_one
     from llmhrc.evaluation.report import write_report
     from llmhrc.evaluation.runner import EvalConfig, evaluate
-    from llmhrc.evaluation.trials import DETECTORS, TrialRecord, TrialSettings
+    from llmhrc.evaluation.trials import DETECTORS, TrialRecord, TrialSettings, run_trial, run_trial_ros2
+
+    trial_fn = run_trial_ros2 if check_robot(robot) == "ros2" else run_trial
 
     if detector not in DETECTORS:
         raise typer.BadParameter(f"--detector must be one of {', '.join(DETECTORS)}, not {detector!r}")
@@ -172,6 +179,7 @@ def eval_command(
                 on_record=finished,
                 on_start=started,
                 say=lambda m: bar.console.print(m),
+                trial_fn=trial_fn,
             )
     except (LlmhrcError, ValueError) as e:
         console.print(f"[red]error:[/] {escape(str(e))}")

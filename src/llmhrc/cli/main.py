@@ -12,7 +12,8 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from llmhrc.cli.common import SEED_MAX, console, out_console
+from llmhrc.cli.common import SEED_MAX, RobotOpt, connect_robot, console, out_console
+from llmhrc.core import LlmhrcError
 
 app = typer.Typer(
     help=(
@@ -39,8 +40,12 @@ def teach(
     ] = None,
     force: Annotated[bool, typer.Option(help="teach even if the sub-task already succeeds")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the report as one JSON object on stdout")] = False,
+    robot: RobotOpt = "sim",
 ) -> None:
-    """Teach TASK by teleoperation: try it, demonstrate it, learn DMPs, save them in the DMP library, resume."""
+    """Teach TASK by teleoperation: try it, demonstrate it, learn DMPs, save them in the DMP library, resume.
+
+    With --robot ros2 the robot must put the scene back after the first try: `llmhrc sim
+    ros2-bridge` can, a real robot cannot (teach it inside `llmhrc run` or `llmhrc serve`)."""
     from llmhrc.runtime.teach import DEMONSTRATORS, TEACH_TASKS
     from llmhrc.runtime.teach import teach as run_teach
     from llmhrc.skills.dmp_library import DMPLibrary, DMPLibraryError
@@ -51,9 +56,21 @@ def teach(
     if demonstrator not in DEMONSTRATORS:
         raise typer.BadParameter(f"unknown demonstrator {demonstrator!r}; choose one of: {', '.join(DEMONSTRATORS)}")
     try:
+        bot, world = connect_robot(robot, None)
+    except LlmhrcError as e:
+        console.print(f"[red]error:[/] {escape(str(e))}")
+        raise typer.Exit(2) from None
+    try:
         with DMPLibrary.open(library) as lib:
             report = run_teach(
-                task, seed, lib, demonstrator=demonstrator, force=force, on_event=lambda m: console.print(m)
+                task,
+                seed,
+                lib,
+                demonstrator=demonstrator,
+                force=force,
+                on_event=lambda m: console.print(m),
+                robot=bot,
+                world=world,  # type: ignore[arg-type]
             )
     except DMPLibraryError as e:  # bad input: the library cannot be used
         console.print(f"[red]error:[/] {escape(str(e))}")
@@ -61,6 +78,9 @@ def teach(
     except DemonstrationError as e:
         console.print(f"[red]not taught[/]: {escape(str(e))}")
         raise typer.Exit(1) from None
+    finally:
+        if bot is not None:
+            bot.close()  # type: ignore[attr-defined]
     if as_json:
         sys.stdout.write(json.dumps(report.to_dict()) + "\n")
     else:

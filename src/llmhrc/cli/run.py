@@ -218,7 +218,7 @@ def run(
     """Run COMMAND on the robot: perceive, plan, review, execute, teach where needed.
 
     The robot is the simulated HSR in this process, or with --robot ros2 the ROS 2 robot that
-    [robot.ros2] of config.toml names (`llmhrc sim ros2-bridge` serves the simulator that way).
+    the robot.ros2 table of config.toml names (`llmhrc sim ros2-bridge` serves the simulator that way).
 
     Prints every step as it happens and writes a run log (JSON lines). Ctrl-C stops the robot
     (it holds where it is). A plan the feasibility check rejects is shown with the reason and not

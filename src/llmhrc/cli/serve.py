@@ -16,8 +16,10 @@ from llmhrc.cli.common import (
     Gguf,
     Lora,
     Model,
+    RobotOpt,
     Threads,
     check_task,
+    connect_robot,
     console,
     finite,
     provider_backend,
@@ -58,6 +60,7 @@ def serve(
     model: Model = None,
     api_key: ApiKey = None,
     gguf: Gguf = None,
+    robot: RobotOpt = "sim",
     lora: Lora = None,
     threads: Threads = 2,
 ) -> None:
@@ -107,8 +110,11 @@ def serve(
         console.print(f"[red]cannot start the planner:[/] {escape(str(e))}", highlight=False)
         raise typer.Exit(1) from None
     try:
+        bot, world = connect_robot(robot, None)  # over ROS 2 the task is the robot's (the bridge's)
+        if world is not None:
+            task = getattr(world, "task", None)  # type: ignore[assignment]
         cfg = SessionConfig(task=task, seed=seed, detector=detector, library=library, realtime=realtime)
-        session = Session(cfg, planner=make_planner(backend))
+        session = Session(cfg, planner=make_planner(backend), robot=bot, world=world)  # type: ignore[arg-type]
     except LlmhrcError as e:
         backend.close()
         console.print(f"[red]cannot start the session:[/] {escape(str(e))}", highlight=False)

@@ -139,6 +139,9 @@ def _library_skills(path: Path) -> dict:
 def sim_ros2_bridge(
     task: Annotated[str, typer.Option(help="task whose kitchen to serve (see `llmhrc sim tasks`)")] = "warm_up_apple",
     seed: Annotated[int, typer.Option(min=0, max=SEED_MAX, help="scene seed")] = 0,
+    start: Annotated[
+        list[str] | None, typer.Option(help='a fact set up first, e.g. "inside(apple, microwave)"; repeat for more')
+    ] = None,
     max_speed: Annotated[
         float, typer.Option(min=1.0, max=50.0, help="simulated seconds per wall second at most while a goal runs")
     ] = 10.0,
@@ -146,8 +149,8 @@ def sim_ros2_bridge(
     """Serve the simulated HSR in TASK's kitchen as a ROS 2 robot until Ctrl-C.
 
     Joint states and odometry at 100 Hz, head RGB-D with CameraInfo at 10 Hz, FollowJointTrajectory
-    servers for the arm, head and omni base, a GripperCommand server: the names of [robot.ros2]
-    (defaults: an HSR-B). Then, in another terminal: llmhrc run --robot ros2 "warm up the apple".
+    servers for the arm, head and omni base, a GripperCommand server, named as config.toml's
+    robot.ros2 table says (defaults: an HSR-B). Then, in another terminal: llmhrc run --robot ros2 "warm up the apple".
     The domain is ROS_DOMAIN_ID's.
     """
     import os
@@ -160,11 +163,16 @@ def sim_ros2_bridge(
     if missing:
         console.print(f"[red]error:[/] {missing}")
         raise typer.Exit(2)
+    from llmhrc.core import LlmhrcError
+    from llmhrc.core.goals import parse_goal
     from llmhrc.robot.ros2.bridge import SimBridge
     from llmhrc.robot.ros2.mapping import Ros2Mapping
     from llmhrc.runtime.setup import sim_task
 
-    robot, _ = sim_task(task, seed)
+    try:
+        robot, _ = sim_task(task, seed, parse_goal(list(start or ())))
+    except (ValueError, KeyError, LlmhrcError) as e:
+        raise typer.BadParameter(str(e), param_hint="--start") from None
     bridge = SimBridge(robot, Ros2Mapping.load(), task=task, seed=seed, max_speed=max_speed)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: bridge.shutdown())

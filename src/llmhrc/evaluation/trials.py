@@ -416,6 +416,13 @@ def run_trial(spec: TrialSpec, connect: Connect | None = None) -> TrialRecord:
     return rec
 
 
+def run_trial_ros2(spec: TrialSpec) -> TrialRecord:
+    """``run_trial`` on the simulator served over ROS 2 (``runtime.setup.bridged_ros2_task``)."""
+    from llmhrc.runtime.setup import bridged_ros2_task
+
+    return run_trial(spec, connect=bridged_ros2_task)
+
+
 def _run(spec: TrialSpec, rec: TrialRecord, connect: Connect | None) -> None:
     from llmhrc.core.goals import parse_goal
     from llmhrc.planner.ambiguity import Clarification

@@ -17,6 +17,7 @@ from llmhrc.runtime.perceive import Perceiver, ScanPerceiver, TruthPerceiver
 
 if TYPE_CHECKING:
     from llmhrc.robot.base import Robot
+    from llmhrc.robot.ros2.mapping import Ros2Mapping
     from llmhrc.robot.ros2.mirror import SimMirror
     from llmhrc.robot.sim.robot import SimConfig, SimHSR
 
@@ -185,10 +186,11 @@ class RealTaskWorld:
         return Scene(())
 
 
-def ros2_task(task: str | None = None) -> tuple[Robot, TaskWorld]:
-    """The ROS 2 robot of ``[robot.ros2]`` and its task world: where the robot is ``llmhrc sim
-    ros2-bridge``, the bridge's simulator rebuilt from its state topic (its task, goal and truth);
-    else ``RealTaskWorld``. The caller closes the robot.
+def ros2_task(task: str | None = None, mapping: Ros2Mapping | None = None) -> tuple[Robot, TaskWorld]:
+    """The ROS 2 robot of ``mapping`` (default ``[robot.ros2]``) and its task world: where the robot is
+    ``llmhrc sim ros2-bridge``, a ``Ros2SimRobot`` and the bridge's simulator rebuilt from its state
+    topic (its task, goal and truth); else a ``Ros2Robot`` and ``RealTaskWorld``. The caller closes
+    the robot.
 
     Raises:
         SessionError: ROS 2 is not installed, or the robot did not come up (the message says what to do).
@@ -196,15 +198,27 @@ def ros2_task(task: str | None = None) -> tuple[Robot, TaskWorld]:
     from llmhrc.robot.ros2.link import RobotLinkError
 
     try:
+        from llmhrc.robot.ros2.link import Ros2Link
+        from llmhrc.robot.ros2.mapping import Ros2Mapping
         from llmhrc.robot.ros2.mirror import SimMirror
         from llmhrc.robot.ros2.robot import Ros2Robot
+        from llmhrc.robot.ros2.sim_robot import Ros2SimRobot
 
-        robot = Ros2Robot()
-    except RobotLinkError as e:
+        mapping = mapping or Ros2Mapping.load()
+        link = Ros2Link(mapping)
+    except (RobotLinkError, ImportError) as e:
         raise SessionError(str(e)) from None
     try:
-        mirror = SimMirror(robot.link, timeout=2.0)
-    except RobotLinkError:
+        link.wait_ready()
+        try:
+            mirror: SimMirror | None = SimMirror(link, timeout=2.0)
+        except RobotLinkError:
+            mirror = None
+        robot = (Ros2SimRobot if mirror is not None else Ros2Robot)(mapping, link=link)
+    except RobotLinkError as e:
+        link.close()
+        raise SessionError(str(e)) from None
+    if mirror is None:
         return robot, RealTaskWorld()
     if task is not None and mirror.task != task:
         robot.close()
@@ -214,6 +228,7 @@ def ros2_task(task: str | None = None) -> tuple[Robot, TaskWorld]:
         )
     robot.world = mirror.world  # type: ignore[attr-defined]  # the scripted demonstrator sees the kitchen
     robot.on_tick.append(mirror.sync)  # kept in step while the robot moves
+    robot.on_restore.append(mirror.restored)  # type: ignore[attr-defined]  # (a Ros2SimRobot: the bridge)
     return robot, MirrorTaskWorld(robot, mirror)
 
 
@@ -243,3 +258,44 @@ class MirrorTaskWorld:
 
     def known_scene(self) -> Scene:
         return self._synced().known_scene()
+
+
+def bridged_ros2_task(task: str, seed: int, start: Goal = ()) -> tuple[Robot, TaskWorld]:
+    """``sim_task`` over ROS 2: `llmhrc sim ros2-bridge` for scene ``seed`` of ``task`` (with ``start``)
+    in a child process on a DDS domain of its own, and ``ros2_task`` connected to it (``llmhrc eval
+    --robot ros2``). Closing the robot stops the bridge."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    from llmhrc.robot.ros2.dds import claim_domain
+    from llmhrc.robot.ros2.mapping import Ros2Mapping
+
+    domain, release = claim_domain()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    exe = shutil.which("llmhrc") or str(Path(sys.executable).with_name("llmhrc"))
+    args = [exe, "sim", "ros2-bridge", "--task", task, "--seed", str(seed)]
+    for fact in start:
+        args += ["--start", str(fact)]
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain)}
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+    def stop() -> None:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        release()
+
+    try:
+        robot, world = ros2_task(task, Ros2Mapping.load(domain_id=domain))
+    except SessionError as e:
+        err = proc.stderr.read()[-800:] if proc.poll() is not None and proc.stderr else ""
+        stop()
+        raise SessionError(f"{e}{'; the bridge said: ' + err if err else ''}") from None
+    robot.on_close.append(stop)  # type: ignore[attr-defined]
+    return robot, world

@@ -23,6 +23,7 @@ from llmhrc.teleop.devices import MAX_ANGULAR, MAX_LINEAR, TeleopCommand, Teleop
 from llmhrc.teleop.recorder import Recorder
 
 DEFAULT_RATE_HZ = 25.0
+MAX_TICK_STRETCH = 3.0  # a step integrates at most this many ticks of velocity
 REANCHOR_M = 0.01  # a command further than this from what the IK reached is pulled back to it
 
 
@@ -96,6 +97,7 @@ def drive(
     grip = robot.gripper_target()
     rec.sample(robot.time, cmd_pose, robot.gripper_width(), grip)
     wall0, sim0 = time.monotonic(), robot.time
+    t_prev = robot.time
     while robot.time < t_end:
         if robot.stop_event.is_set():
             break
@@ -116,7 +118,11 @@ def drive(
             robot.set_gripper(cmd.gripper)
             grip = commanded_width(cmd.gripper)
         lin, ang = to_world(cmd, state.base[2])
-        cmd_pose = integrate(cmd_pose, lin, ang, dt)
+        # the velocities hold over the robot time that really passed: a robot over a network may take
+        # longer than a tick per step (the simulator takes exactly one)
+        elapsed = float(np.clip(state.time - t_prev, dt, MAX_TICK_STRETCH * dt)) if ticks else dt
+        t_prev = state.time
+        cmd_pose = integrate(cmd_pose, lin, ang, elapsed)
         step = robot.servo(cmd_pose, dt)
         if not step.converged or step.limited:
             limited += 1

@@ -4,8 +4,8 @@
 odometry at 100 Hz and RGB-D with CameraInfo at 10 Hz; ``FollowJointTrajectory`` servers for the
 arm, the head and the omni base and a ``GripperCommand`` server, which drive the simulator's joint
 servos as ros2_control's controllers drive a real robot's (a new goal replaces the one running;
-a cancelled goal holds where the joints are). Messages are stamped with simulated time, which runs
-at real time while the robot is idle and up to ``max_speed`` times faster while a goal runs.
+a cancelled goal holds where the joints are). Messages are stamped with simulated time, which
+advances only while a goal runs (in lock-step with the client), up to ``max_speed`` times real time.
 
 The simulator also publishes its whole state (``STATE_TOPIC``, JSON: the task, the seed, qpos and
 the door latches), from which a client rebuilds the same world to check the task's goal and to let
@@ -26,12 +26,17 @@ from llmhrc.core.plan import GRIPPER_MAX_WIDTH
 from llmhrc.robot.ros2.convert import fill_image, set_stamp, stamp_seconds
 from llmhrc.robot.ros2.dds import prepare_environment
 from llmhrc.robot.ros2.mapping import ARM, BASE, HEAD, Ros2Mapping
-from llmhrc.robot.sim.robot import STEPS_PER_TICK, SimHSR
+from llmhrc.robot.sim.robot import CONTROL_DT, STEPS_PER_TICK, SimHSR
 
 STATE_TOPIC = "/llmhrc_sim/state"
+REQUEST_TOPIC = "/llmhrc_sim/request"  # JSON {"id", "op": "snapshot" | "restore", "snapshot"}
+REPLY_TOPIC = "/llmhrc_sim/reply"  # JSON {"id", "ok", "snapshot", "time", "error"}
+SNAPSHOTS_KEPT = 32
 CAMERA_PERIOD = 0.1  # seconds, simulated and wall: RGB-D at 10 Hz
 STATE_PERIOD = 0.02
 STATE_WALL_PERIOD = 0.01
+SYNC_WALL_S = 0.03  # wall seconds after a goal arrives at real time: the rest of its batch arrives
+IDLE_PERIOD = 0.1  # wall seconds between the state's messages while the clock stands
 JOINTS_WALL_PERIOD = 0.005  # faster than real time, joint states at most this often (wall seconds)
 GRIPPER_S = 0.6  # the gripper's goals take this long (the simulator's gripper_control settles as long)
 
@@ -106,9 +111,16 @@ class SimBridge:
         self._goals: dict[str, _Goal] = {}
         self._grip: _GripGoal | None = None
         self._stop = threading.Event()
+        self._frame: Any = None
+        self._accepted_wall = -1e9
+        self._images: dict[str, Any] = {}
+        self._requests: list[dict] = []
+        self._snapshots: dict[str, object] = {}
+        self._answered: dict[str, dict] = {}
+        self._epoch = 0  # restores so far: the state topic says which, as the clock turns back
         self.frames: list[tuple[float, float]] = []  # (stamp, time.monotonic()) of each RGB-D pair sent
         self.ctx = Context()
-        rclpy.init(context=self.ctx)
+        rclpy.init(context=self.ctx, domain_id=m.domain_id)
         self.node = n = rclpy.create_node("llmhrc_sim_bridge", context=self.ctx)
         rel = ReliabilityPolicy.RELIABLE if m.reliable else ReliabilityPolicy.BEST_EFFORT
         qos = QoSProfile(depth=10, reliability=rel)
@@ -120,6 +132,9 @@ class SimBridge:
             "info": n.create_publisher(CameraInfo, m.name(m.camera_info), qos),
             "state": n.create_publisher(String, STATE_TOPIC, QoSProfile(depth=1, reliability=rel)),
         }
+        ctl = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._pub["reply"] = n.create_publisher(String, REPLY_TOPIC, ctl)
+        n.create_subscription(String, REQUEST_TOPIC, self._on_request, ctl)
         group = ReentrantCallbackGroup()
         self._servers = []
         for key, action, joints in (
@@ -172,12 +187,14 @@ class SimBridge:
         req = handle.request.trajectory
         order = [list(req.joint_names).index(self._names[j]) for j in joints]
         pts = [(stamp_seconds(p.time_from_start), np.asarray(p.positions, float)[order]) for p in req.points]
+        start = stamp_seconds(req.header.stamp)  # 0: now; else when to start (goals sent together share it)
         with self._lock:
+            self._accepted_wall = time.monotonic()
             old = self._goals.get(key)
             if old is not None:
                 old.status, old.detail = "aborted", "replaced by a new goal"
                 old.done.set()
-            self._goals[key] = _Goal(handle, joints, pts, self._ctrl(joints))
+            self._goals[key] = _Goal(handle, joints, pts, self._ctrl(joints), start if start > 0 else None)
         handle.execute()
 
     def _execute(self, key: str, handle: Any) -> Any:
@@ -249,6 +266,44 @@ class SimBridge:
                 g.done.set()
         return response.ACCEPT
 
+    def _on_request(self, msg: Any) -> None:
+        try:
+            req = json.loads(msg.data)
+        except ValueError:
+            return
+        if isinstance(req, dict) and "id" in req:
+            with self._lock:
+                self._requests.append(req)
+
+    def _serve_requests(self) -> None:
+        """Snapshots and restores, between physics steps (under the lock)."""
+        while self._requests:
+            req = self._requests.pop(0)
+            reply: dict[str, Any] = {"id": req["id"], "ok": True}
+            rid = str(req["id"])
+            if rid in self._answered:  # a request sent again before its reply arrived
+                reply = self._answered[rid]
+            elif req.get("op") == "snapshot":
+                key = f"s{len(self._answered)}"
+                self._snapshots[key] = self.robot.snapshot()
+                while len(self._snapshots) > SNAPSHOTS_KEPT:
+                    del self._snapshots[next(iter(self._snapshots))]
+                reply.update(snapshot=key, time=self.robot.time)
+            elif req.get("op") == "restore" and req.get("snapshot") in self._snapshots:
+                for key, g in list(self._goals.items()):
+                    g.status, g.detail = "aborted", "the simulator was put back to a snapshot"
+                    g.done.set()
+                    del self._goals[key]
+                self.robot.restore(self._snapshots[req["snapshot"]])  # type: ignore[arg-type]
+                self._epoch += 1
+                reply.update(time=self.robot.time, epoch=self._epoch)
+            else:
+                reply = {"id": req["id"], "ok": False, "error": f"unknown request {req.get('op')!r} or snapshot"}
+            self._answered[rid] = reply
+            msg = self._msgs["String"]()
+            msg.data = json.dumps(reply)
+            self._pub["reply"].publish(msg)
+
     # ------------------------------------------------------------------ physics (the run thread)
 
     def _ctrl(self, joints: tuple[str, ...]) -> np.ndarray:
@@ -267,7 +322,7 @@ class SimBridge:
         for key, g in list(self._goals.items()):
             if g.t0 is None:
                 g.t0 = t
-            s = t - g.t0
+            s = max(0.0, t - g.t0)
             q = _setpoint(g.start_q, g.points, s)
             for j, v in zip(g.joints, q):
                 w.data.ctrl[w.act[j]] = v
@@ -294,36 +349,50 @@ class SimBridge:
                 g.done.set()
 
     def run(self) -> None:
-        """Step the simulation and publish until ``shutdown`` (or Ctrl-C)."""
+        """Step the simulation and publish until ``shutdown`` (or Ctrl-C).
+
+        Simulated time advances only while a goal runs (the simulator keeps step with its client, as
+        a lock-stepped simulator does), at most ``max_speed`` times real time; while idle the
+        robot's state and the last camera frame are published again, at their wall-clock rates.
+        """
         robot = self.robot
-        last_cam = last_cam_wall = -1e9
-        last_state = -1e9
+        last_cam = last_cam_wall = last_state = -1e9
         last_joints_wall = last_state_wall = -1e9
-        wall0, sim0 = time.monotonic(), robot.time
+        wall0, sim0, was_busy = time.monotonic(), robot.time, False
         try:
             while not self._stop.is_set():
                 with self._lock:
+                    self._serve_requests()
                     busy = bool(self._goals) or self._grip is not None
-                    self._apply(robot.time)
-                    robot.world.step(STEPS_PER_TICK)
-                    t = robot.time
-                    now = time.monotonic()
+                    if busy:
+                        self._apply(robot.time)
+                        robot.world.step(STEPS_PER_TICK)
+                    t, now = robot.time, time.monotonic()
                     if now - last_joints_wall >= JOINTS_WALL_PERIOD:
                         last_joints_wall = now
                         self._publish_state(t)
-                    if t - last_state >= STATE_PERIOD and now - last_state_wall >= STATE_WALL_PERIOD:
+                    # a restore turns the clock back; a goal just ended: its last state at once
+                    moved = t - last_state >= STATE_PERIOD or t < last_state or (not busy and t != last_state)
+                    if (moved or now - last_state_wall >= IDLE_PERIOD) and now - last_state_wall >= STATE_WALL_PERIOD:
                         last_state, last_state_wall = t, now
                         self._publish_world(t)
-                    if t - last_cam >= CAMERA_PERIOD - 1e-9 and now - last_cam_wall >= CAMERA_PERIOD:
+                    if now - last_cam_wall >= CAMERA_PERIOD and (t - last_cam >= CAMERA_PERIOD - 1e-9 or not busy):
+                        self._publish_camera(t, render=t != last_cam)
                         last_cam, last_cam_wall = t, now
-                        self._publish_camera(t)
-                # pace: real time when idle, at most max_speed x real time while a goal runs
-                speed = self.max_speed if busy else 1.0
-                ahead = (t - sim0) / speed - (time.monotonic() - wall0)
+                if not busy:
+                    time.sleep(0.001)
+                    was_busy = False
+                    continue
+                if not was_busy:
+                    wall0, sim0, was_busy = time.monotonic(), t, True
+                # real time just after a goal came in, so that the goals sent with it start with it
+                if time.monotonic() - self._accepted_wall < SYNC_WALL_S:
+                    wall0, sim0 = time.monotonic(), t
+                    time.sleep(CONTROL_DT)
+                    continue
+                ahead = (t - sim0) / self.max_speed - (time.monotonic() - wall0)
                 if ahead > 0:
                     time.sleep(min(ahead, 0.05))
-                if busy != (bool(self._goals) or self._grip is not None) or abs(ahead) > 0.5:
-                    wall0, sim0 = time.monotonic(), t  # re-anchor the pacing when the speed changes
         finally:
             self._close()
 
@@ -355,14 +424,20 @@ class SimBridge:
         od.pose.pose.orientation.z, od.pose.pose.orientation.w = float(np.sin(yaw / 2)), float(np.cos(yaw / 2))
         self._pub["odom"].publish(od)
 
-    def _publish_camera(self, t: float) -> None:
-        frame = self.robot.camera_frame()
+    def _publish_camera(self, t: float, render: bool = True) -> None:
+        """Render and publish the head camera at ``t`` (or, with ``render`` False, the last frame again)."""
+        if render or self._frame is None:
+            self._frame = self.robot.camera_frame()
+            self._images = {}
+        frame = self._frame
         msgs = self._msgs
         for key, arr in (("rgb", frame.rgb), ("depth", frame.depth)):
-            img = msgs["Image"]()
+            img = self._images.get(key)
+            if img is None:
+                img = self._images[key] = msgs["Image"]()
+                img.header.frame_id = "head_rgbd_sensor_rgb_frame"
+                fill_image(img, arr)
             set_stamp(img.header.stamp, t)
-            img.header.frame_id = "head_rgbd_sensor_rgb_frame"
-            fill_image(img, arr)
             self._pub[key].publish(img)
         info = msgs["CameraInfo"]()
         set_stamp(info.header.stamp, t)
@@ -383,6 +458,7 @@ class SimBridge:
                 "task": self.task,
                 "seed": self.seed,
                 "time": t,
+                "epoch": self._epoch,
                 "qpos": [round(float(v), 7) for v in w.data.qpos],
                 "latches": {k: [v.latched, v.popped] for k, v in w.latches.items()},
             }

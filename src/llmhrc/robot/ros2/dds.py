@@ -9,7 +9,9 @@ shipped here gives shared memory an 8 MiB segment. A profile the user set
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from importlib import resources
+from pathlib import Path
 
 PROFILE = "fastdds_shm.xml"
 
@@ -19,6 +21,29 @@ def prepare_environment() -> None:
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     if "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ:
         os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(resources.files(__package__) / PROFILE)
+
+
+def claim_domain(first: int = 60, last: int = 101) -> tuple[int, Callable[[], None]]:
+    """A DDS domain no other llmhrc process on this machine holds (a lock file per domain), and the
+    call that gives it back. For a bridge and its client started together (``eval --robot ros2``).
+
+    Raises:
+        RuntimeError: every domain from ``first`` to ``last`` is held.
+    """
+    import fcntl
+    import tempfile
+
+    folder = Path(tempfile.gettempdir()) / "llmhrc-dds-domains"
+    folder.mkdir(exist_ok=True)
+    for domain in range(first, last + 1):
+        f = open(folder / f"{domain}.lock", "w")  # noqa: SIM115 - held open until released
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        return domain, f.close
+    raise RuntimeError(f"every DDS domain from {first} to {last} is held by another llmhrc process")
 
 
 def ros_available() -> str | None:

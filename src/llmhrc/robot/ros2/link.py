@@ -89,7 +89,7 @@ class Ros2Link:
         self.on_joints: list[Callable[[JointSample], None]] = []
         self.on_image: list[Callable[[bool, float, float], None]] = []  # (is RGB, stamp, arrival)
         self.ctx = Context()
-        rclpy.init(context=self.ctx)
+        rclpy.init(context=self.ctx, domain_id=m.domain_id)
         try:
             self.node = rclpy.create_node(node_name, context=self.ctx)
             group = ReentrantCallbackGroup()
@@ -226,16 +226,31 @@ class Ros2Link:
             raise RobotLinkError("no camera info has come from the robot yet")
         return self._K.copy()
 
-    def image_pair(self, newer_than: float) -> tuple[Image, Image] | None:
-        """The newest RGB and depth images of one stamp (within 50 ms), stamped after ``newer_than``."""
+    def image_pair(self, since: float) -> tuple[Image, Image] | None:
+        """The newest RGB and depth images of one stamp (within 50 ms), stamped at ``since`` or later."""
         with self._lock:
             for rgb in reversed(self._rgb):
-                if rgb.stamp <= newer_than:
+                if rgb.stamp < since:
                     break
                 for d in reversed(self._depth):
                     if abs(d.stamp - rgb.stamp) <= 0.05:
                         return rgb, d
         return None
+
+    def forget_history(self, settle_s: float = 0.05) -> None:
+        """After the robot's clock jumped back (a simulator restored): drop what came before, and wait
+        for the next joint state."""
+        time.sleep(settle_s)  # what was in flight arrives first
+        with self._lock:
+            self._joints.clear()
+            self._rgb.clear()
+            self._depth.clear()
+        deadline = time.monotonic() + self.mapping.stale_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                if self._joints:
+                    return
+            time.sleep(0.002)
 
     @property
     def image_error(self) -> str:

@@ -60,6 +60,7 @@ class Ros2Mapping:
         stale_s: wall seconds without a joint state after which the robot counts as lost.
         goal_timeout_s: wall seconds an action server may take to accept or cancel a goal.
         speed: fraction of the joint velocity limits motions use.
+        domain_id: the DDS domain (None: ``ROS_DOMAIN_ID``'s).
     """
 
     namespace: str = ""
@@ -81,6 +82,7 @@ class Ros2Mapping:
     stale_s: float = 1.0
     goal_timeout_s: float = 2.0
     speed: float = 0.7
+    domain_id: int | None = None
 
     def name(self, relative: str) -> str:
         """``relative`` under the namespace (an absolute name stays as it is)."""
@@ -123,6 +125,10 @@ class Ros2Mapping:
             try:
                 if isinstance(default, bool):
                     typed[key] = value if isinstance(value, bool) else str(value).lower() in ("1", "true", "yes")
+                elif key == "domain_id":
+                    typed[key] = None if value in (None, "") else int(value)
+                    if typed[key] is not None and not 0 <= typed[key] <= 232:
+                        raise ValueError("a DDS domain is 0 to 232")
                 elif isinstance(default, float):
                     typed[key] = float(value)
                 elif isinstance(default, dict):

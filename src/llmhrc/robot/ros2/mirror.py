@@ -32,7 +32,8 @@ class SimMirror:
 
         self._lock = threading.Lock()
         self._latest: dict[str, Any] | None = None
-        self._applied = -1.0
+        self._applied: tuple[int, float] = (-1, -1.0)
+        self._min_epoch = 0
         self._got = threading.Event()
         link.node.create_subscription(
             String, STATE_TOPIC, self._on_state, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
@@ -71,14 +72,33 @@ class SimMirror:
         with self._lock:
             return float(self._latest["time"]) if self._latest else -1.0
 
+    def _epoch(self) -> int:
+        with self._lock:
+            return int(self._latest.get("epoch", 0)) if self._latest else -1
+
+    def restored(self, epoch: int) -> None:
+        """The bridge was put back to a snapshot (its ``epoch``-th): from now on only its later states count."""
+        self._min_epoch = max(self._min_epoch, epoch)
+        self.sync()
+
     def sync(self, after: float | None = None, timeout: float = WAIT_S) -> None:
         """Put the bridge's latest state into ``world`` (one from after robot time ``after`` if given)."""
         deadline = time.monotonic() + timeout
-        while after is not None and self.time < after and time.monotonic() < deadline:
-            time.sleep(0.005)
+
+        def behind() -> bool:
+            if self._epoch() < self._min_epoch:
+                return True
+            # (stamps carry nanoseconds: the same instant may read up to 1 ns apart)
+            return after is not None and self.time < after - 1e-6
+
+        while behind() and time.monotonic() < deadline:
+            time.sleep(0.002)
         with self._lock:
             state = self._latest
-        if state is None or state["time"] == self._applied:
+        if state is None or int(state.get("epoch", 0)) < self._min_epoch:
+            return
+        key = (int(state.get("epoch", 0)), float(state["time"]))
+        if key == self._applied:
             return
         w = self.world
         w.data.qpos[:] = np.asarray(state["qpos"], dtype=float)
@@ -88,4 +108,4 @@ class SimMirror:
             if name in w.latches:
                 w.latches[name].latched, w.latches[name].popped = bool(latched), bool(popped)
         mujoco.mj_forward(w.model, w.data)
-        self._applied = state["time"]
+        self._applied = key

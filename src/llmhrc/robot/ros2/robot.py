@@ -22,7 +22,7 @@ import numpy as np
 from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
 from llmhrc.core.camera import CameraFrame
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
-from llmhrc.robot.ros2.convert import timed_points
+from llmhrc.robot.ros2.convert import set_stamp, timed_points
 from llmhrc.robot.ros2.link import GoalOutcome, RobotLinkError, Ros2Link
 from llmhrc.robot.ros2.mapping import ARM, BASE, HEAD, Ros2Mapping
 from llmhrc.robot.sim import hsr_model, kitchen
@@ -86,6 +86,8 @@ class Ros2Robot(HsrMotions):
             self.link.close()
             raise
         self.ik = WholeBodyIK(kitchen.BASE_X_MAX)
+        self._fk = WholeBodyIK(kitchen.BASE_X_MAX)
+        self._fk_lock = threading.Lock()
         self._head_model = _HeadModel()
         self.held: Held | None = None
         self._grasp_candidate = None
@@ -95,6 +97,7 @@ class Ros2Robot(HsrMotions):
         self._stop_seen: float | None = None
         self.on_tick: list[Callable[[], None]] = []
         self.on_frame: list[Callable[[CameraFrame], None]] = []
+        self.on_close: list[Callable[[], None]] = []  # after the link is closed (e.g. stop a bridge)
         self._active: list[Any] = []  # goal handles in flight
         self._active_lock = threading.Lock()
         self._yaw = self.link.odom()[3]
@@ -138,7 +141,15 @@ class Ros2Robot(HsrMotions):
         return self._q_cmd.copy()
 
     def end_effector_pose(self) -> Pose:
-        return self.ik.forward(self.q())
+        return self._forward(self.q())
+
+    def commanded_pose(self) -> Pose:
+        return self._forward(self._q_command())
+
+    def _forward(self, q: np.ndarray) -> Pose:
+        # its own model: any thread may ask (the supervisor's status) while the IK solves a motion
+        with self._fk_lock:
+            return self._fk.forward(q)
 
     def base_pose(self) -> tuple[float, float, float]:
         q = self.q()
@@ -183,7 +194,11 @@ class Ros2Robot(HsrMotions):
 
     def close(self) -> None:
         self._closed.set()
-        self.link.close()
+        try:
+            self.link.close()
+        finally:
+            for cb in self.on_close:
+                cb()
 
     def __enter__(self) -> Ros2Robot:
         return self
@@ -226,14 +241,6 @@ class Ros2Robot(HsrMotions):
             return
         q = self._q_command()
         self._run_goals({"arm": [(seconds, q[3:])]})
-
-    def _wait_time(self, seconds: float) -> None:
-        """Let ``seconds`` of robot time pass (bounded in wall time by the robot's liveness)."""
-        t_end = self.time + seconds
-        wall_end = time.monotonic() + seconds * 20.0 + self.mapping.stale_s
-        while self.time < t_end and time.monotonic() < wall_end and not self.link.alive():
-            self._tick()
-            time.sleep(POLL_S * 5)
 
     # ------------------------------------------------------------------ the control loop
 
@@ -333,6 +340,11 @@ class Ros2Robot(HsrMotions):
                 )
         with self._active_lock:
             self._active = []
+        # the joint states are another channel than the results: read the robot after the trajectory's end
+        end = t0 + length
+        wall_end = time.monotonic() + self.mapping.stale_s
+        while self.time < end and time.monotonic() < wall_end:
+            time.sleep(POLL_S)
         for key, (fut, _) in waits.items():
             out = Ros2Link.outcome(fut)
             if out.status != "succeeded":
@@ -340,13 +352,16 @@ class Ros2Robot(HsrMotions):
                 return _goal_failure(key, out)
         return None
 
-    def _send(self, goals: dict[str, list[tuple[float, np.ndarray]]]) -> dict[str, Any]:
+    def _send(self, goals: dict[str, list[tuple[float, np.ndarray]]], start: float | None = None) -> dict[str, Any]:
+        """Send one trajectory per controller, all to start at robot time ``start`` (default: now)."""
         m = self.mapping
+        start = self.time if start is None else start
         names = {"arm": ARM, "base": BASE, "head": HEAD}
         handles = {}
         for key, pts in goals.items():
             goal = self.link.trajectory_goal([m.joint(n) for n in names[key]], pts)
             goal.trajectory.points[-1].velocities = [0.0] * len(names[key])
+            set_stamp(goal.trajectory.header.stamp, start)
             handles[key] = self.link.send(key, goal)
             with self._active_lock:
                 self._active.append(handles[key])
@@ -408,7 +423,7 @@ class Ros2Robot(HsrMotions):
         return failed
 
     def _servo_to(self, q_cmd: np.ndarray, dq: np.ndarray, duration: float) -> None:
-        """Send the step as the controllers' new goal (it replaces the last) and let ``duration`` pass."""
+        """Send the step as the controllers' new goal (it replaces the last) and wait until it is played."""
         if self.stop_event.is_set():
             self._hold_still()
             return
@@ -419,12 +434,19 @@ class Ros2Robot(HsrMotions):
         with self._active_lock:
             self._active = []  # the new goals preempt the last step's
         try:
-            self._send(goals)
+            handles = self._send(goals)
         except RobotLinkError:
             self._hold_still()
             return
         self._q_cmd = q
-        self._wait_time(duration)
+        waits = [Ros2Link.result_future(h)[1] for h in handles.values()]
+        wall_end = time.monotonic() + duration * 20.0 + self.mapping.stale_s
+        while not all(w.is_set() for w in waits) and time.monotonic() < wall_end:
+            if self.stop_event.is_set() or self.link.alive():
+                self._hold_still()
+                return
+            self._tick()
+            time.sleep(POLL_S)
 
     def _blocked_by(self) -> list[str]:
         return []  # a real robot's contacts are not known here
