@@ -340,7 +340,8 @@ def test_llmhrc_teach_over_ros2_learns_and_replays_the_skill(ros_env: dict[str, 
     b = Bridge(ros_env, task="open_oven", seed=2)
     try:
         p = subprocess.run(
-            [LLMHRC, "teach", "open_oven", "--robot", "ros2", "--seed", "2", "--json", "--library", str(tmp_path / "l.sqlite")],
+            [LLMHRC, "teach", "open_oven", "--robot", "ros2", "--seed", "2", "--json",
+             "--library", str(tmp_path / "l.sqlite")],
             env=ros_env, capture_output=True, text=True, timeout=400,
         )  # fmt: skip
     finally:

@@ -48,6 +48,7 @@ class _Goal:
     points: list[tuple[float, np.ndarray]]
     start_q: np.ndarray
     t0: float | None = None  # simulated time it started
+    stamp: float = 0.0  # the start its client asked for (goals sent together share it)
     done: threading.Event = field(default_factory=threading.Event)
     status: str = ""  # succeeded, aborted, canceled
     detail: str = ""
@@ -194,7 +195,10 @@ class SimBridge:
             if old is not None:
                 old.status, old.detail = "aborted", "replaced by a new goal"
                 old.done.set()
-            self._goals[key] = _Goal(handle, joints, pts, self._ctrl(joints), start if start > 0 else None)
+            # a goal of a batch already running starts with it; else now (never part-way into its path)
+            same = next((g.t0 for g in self._goals.values() if start > 0 and g.stamp == start), None)
+            t0 = same if same is not None else (max(start, self.robot.time) if start > 0 else None)
+            self._goals[key] = _Goal(handle, joints, pts, self._ctrl(joints), t0, stamp=start)
         handle.execute()
 
     def _execute(self, key: str, handle: Any) -> Any:
