@@ -106,62 +106,76 @@ def tasks(seeds: int, work: Path) -> dict:
 
 
 _LISTENER = """
-import json, sys, time
-from llmhrc.robot.ros2.link import Ros2Link
-from llmhrc.robot.ros2.mapping import Ros2Mapping
-link = Ros2Link(Ros2Mapping(), node_name="frame_listener")
+import json, sys, time, threading
+from llmhrc.runtime.setup import ros2_task
+robot, world = ros2_task()
 got = []
-link.on_image.append(lambda rgb, stamp, wall: got.append((rgb, stamp, wall)))
-link.wait_ready()
+robot.link.on_image.append(lambda rgb, stamp, wall: got.append((rgb, stamp, wall)))
 print("ready", flush=True)
-time.sleep(float(sys.argv[1]))
-link.close()
+end = time.monotonic() + float(sys.argv[1])
+k = 0
+while time.monotonic() < end:  # the head sweeps the table: new frames to render, as in a scan
+    robot.look_at((1.3, -0.6 + 1.2 * (k % 2), 0.8))
+    k += 1
+robot.close()
 print(json.dumps(got))
 """
 
 
 def frames(seconds: float, domain: int) -> dict:
+    """Every RGB-D pair the bridge publishes, matched to its arrival at Ros2Robot's subscriptions in
+    publication order (one clock, time.monotonic); the head sweeps, so frames are rendered anew."""
     from llmhrc.robot.ros2.bridge import SimBridge
+    from llmhrc.robot.ros2.mapping import Ros2Mapping
     from llmhrc.runtime.setup import sim_task
 
     os.environ.update(_env(domain))
     robot, _ = sim_task("warm_up_apple", 0)
-    bridge = SimBridge(robot, task="warm_up_apple", seed=0)
+    bridge = SimBridge(robot, Ros2Mapping(domain_id=domain), task="warm_up_apple", seed=0)
     th = threading.Thread(target=bridge.run, daemon=True)
     th.start()
     try:
-        p = subprocess.Popen(
-            [sys.executable, "-c", _LISTENER, str(seconds)], env=_env(domain), stdout=subprocess.PIPE, text=True
-        )
+        p = subprocess.Popen([sys.executable, "-c", _LISTENER, str(seconds)], env=_env(domain), stdout=subprocess.PIPE,
+                             text=True)  # fmt: skip
         assert p.stdout is not None
         p.stdout.readline()  # ready: count from here
         t_ready = time.monotonic()
-        got = json.loads(p.communicate(timeout=seconds + 60)[0].strip().splitlines()[-1])
+        got = json.loads(p.communicate(timeout=seconds + 120)[0].strip().splitlines()[-1])
     finally:
         bridge.shutdown()
         th.join(10)
         robot.close()
-    sent = {s: w for s, w in bridge.frames if w >= t_ready + 0.5 and w <= t_ready + seconds - 0.5}
-    rgb = {s: w for is_rgb, s, w in got if is_rgb}
-    depth = {s: w for is_rgb, s, w in got if not is_rgb}
-    lat = [max(rgb[s], depth[s]) - w for s, w in sent.items() if s in rgb and s in depth]
-    span = max(sent) - min(sent) if sent else 0.0
+    t_end = max((w for _, _, w in got), default=t_ready)
+    by_stamp: dict[float, list[float]] = {}
+    for stamp, wall in bridge.frames:
+        by_stamp.setdefault(stamp, []).append(wall)
+    arrivals: dict[tuple[bool, float], list[float]] = {}
+    for is_rgb, stamp, wall in got:
+        arrivals.setdefault((bool(is_rgb), stamp), []).append(wall)
+    sent, lat = [], []
+    for stamp, walls_sent in by_stamp.items():  # the n-th frame of a stamp arrives as the n-th of it
+        rgb, depth = sorted(arrivals.get((True, stamp), [])), sorted(arrivals.get((False, stamp), []))
+        for n, wall in enumerate(sorted(walls_sent)):
+            if not t_ready + 0.5 <= wall <= t_end - 0.5:
+                continue
+            sent.append((stamp, wall))
+            if n < len(rgb) and n < len(depth):
+                lat.append(max(rgb[n], depth[n]) - wall)
+    sent.sort(key=lambda x: x[1])
+    walls = [w for _, w in sent]
     return {
-        "seconds": seconds,
+        "seconds": round(walls[-1] - walls[0], 1) if walls else 0.0,
         "frames_sent": len(sent),
         "frames_received": len(lat),
         "frames_lost": len(sent) - len(lat),
-        "rate_hz": round((len(sent) - 1) / (max(w for w in sent.values()) - min(w for w in sent.values())), 2)
-        if len(sent) > 1
-        else 0.0,
-        "simulated_span_s": round(span, 2),
+        "rate_hz": round((len(walls) - 1) / (walls[-1] - walls[0]), 2) if len(walls) > 1 else 0.0,
         "latency_ms_median": round(float(np.median(lat)) * 1000, 2) if lat else None,
         "latency_ms_p90": round(float(np.percentile(lat, 90)) * 1000, 2) if lat else None,
+        "latency_ms_max": round(float(np.max(lat)) * 1000, 2) if lat else None,
     }
 
 
 def stops(n: int, domain: int) -> dict:
-    from llmhrc.robot.sim import kitchen
     from llmhrc.runtime.setup import ros2_task
 
     env = _env(domain)
@@ -195,7 +209,6 @@ def stops(n: int, domain: int) -> dict:
     finally:
         bridge.terminate()
         bridge.wait(20)
-    del kitchen
     return {
         "stops": len(lat),
         "of": n,
