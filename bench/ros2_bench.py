@@ -132,7 +132,14 @@ def frames(seconds: float, domain: int) -> dict:
     os.environ.update(_env(domain))
     robot, _ = sim_task("warm_up_apple", 0)
     bridge = SimBridge(robot, Ros2Mapping(domain_id=domain), task="warm_up_apple", seed=0)
-    th = threading.Thread(target=bridge.run, daemon=True)
+
+    def serve() -> None:
+        try:
+            bridge.run()
+        finally:
+            robot.close()  # on the thread that rendered: its GL context is current there
+
+    th = threading.Thread(target=serve, daemon=True)
     th.start()
     try:
         p = subprocess.Popen([sys.executable, "-c", _LISTENER, str(seconds)], env=_env(domain), stdout=subprocess.PIPE,
@@ -144,14 +151,13 @@ def frames(seconds: float, domain: int) -> dict:
     finally:
         bridge.shutdown()
         th.join(10)
-        robot.close()
     t_end = max((w for _, _, w in got), default=t_ready)
     by_stamp: dict[float, list[float]] = {}
     for stamp, wall in bridge.frames:
-        by_stamp.setdefault(stamp, []).append(wall)
+        by_stamp.setdefault(round(stamp, 6), []).append(wall)
     arrivals: dict[tuple[bool, float], list[float]] = {}
     for is_rgb, stamp, wall in got:
-        arrivals.setdefault((bool(is_rgb), stamp), []).append(wall)
+        arrivals.setdefault((bool(is_rgb), round(stamp, 6)), []).append(wall)
     sent, lat = [], []
     for stamp, walls_sent in by_stamp.items():  # the n-th frame of a stamp arrives as the n-th of it
         rgb, depth = sorted(arrivals.get((True, stamp), [])), sorted(arrivals.get((False, stamp), []))
@@ -196,7 +202,7 @@ def stops(n: int, domain: int) -> dict:
             out: list = []
             th = threading.Thread(target=lambda t=targets[i % 3], o=out: o.append(robot.move_to_position(t, scene)))
             th.start()
-            time.sleep(rng.uniform(0.2, 0.8))
+            time.sleep(rng.uniform(0.05, 0.4))  # motions run up to 10x real time over the bridge
             asked = time.perf_counter()
             robot.stop_event.set()
             th.join(30)

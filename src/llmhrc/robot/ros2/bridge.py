@@ -15,6 +15,7 @@ the scripted demonstrator see the kitchen (``mirror``). A real robot has no such
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ import numpy as np
 
 from llmhrc.core.plan import GRIPPER_MAX_WIDTH
 from llmhrc.robot.ros2.convert import fill_image, set_stamp, stamp_seconds
-from llmhrc.robot.ros2.dds import prepare_environment
+from llmhrc.robot.ros2.dds import SWITCH_INTERVAL_S, prepare_environment
 from llmhrc.robot.ros2.mapping import ARM, BASE, HEAD, Ros2Mapping
 from llmhrc.robot.sim.robot import CONTROL_DT, STEPS_PER_TICK, SimHSR
 
@@ -85,6 +86,9 @@ class SimBridge:
         max_speed: float = 10.0,
     ) -> None:
         prepare_environment()
+        # the executor's threads answer cancels and results; the default 5 ms GIL switch interval
+        # lets a busy thread (the physics, a frame being copied) keep them waiting
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         import rclpy
         from control_msgs.action import FollowJointTrajectory, GripperCommand
         from nav_msgs.msg import Odometry
@@ -166,7 +170,8 @@ class SimBridge:
                 callback_group=group,
             )
         )
-        self._executor = MultiThreadedExecutor(num_threads=4, context=self.ctx)
+        # a thread per running goal (arm, base, head, gripper) waits in its execute callback: more for the rest
+        self._executor = MultiThreadedExecutor(num_threads=8, context=self.ctx)
         self._executor.add_node(n)
         self._spin = threading.Thread(target=self._executor.spin, name="bridge-ros", daemon=True)
         self._spin.start()
@@ -375,14 +380,16 @@ class SimBridge:
                     if now - last_joints_wall >= JOINTS_WALL_PERIOD:
                         last_joints_wall = now
                         self._publish_state(t)
-                    # a restore turns the clock back; a goal just ended: its last state at once
-                    moved = t - last_state >= STATE_PERIOD or t < last_state or (not busy and t != last_state)
-                    if (moved or now - last_state_wall >= IDLE_PERIOD) and now - last_state_wall >= STATE_WALL_PERIOD:
-                        last_state, last_state_wall = t, now
-                        self._publish_world(t)
-                    if now - last_cam_wall >= CAMERA_PERIOD and (t - last_cam >= CAMERA_PERIOD - 1e-9 or not busy):
-                        self._publish_camera(t, render=t != last_cam)
-                        last_cam, last_cam_wall = t, now
+                # outside the lock (only this thread steps the physics): a cancel is never kept waiting
+                # behind a render
+                # a restore turns the clock back; a goal just ended: its last state at once
+                moved = t - last_state >= STATE_PERIOD or t < last_state or (not busy and t != last_state)
+                if (moved or now - last_state_wall >= IDLE_PERIOD) and now - last_state_wall >= STATE_WALL_PERIOD:
+                    last_state, last_state_wall = t, now
+                    self._publish_world(t)
+                if now - last_cam_wall >= CAMERA_PERIOD and (t - last_cam >= CAMERA_PERIOD - 1e-9 or not busy):
+                    self._publish_camera(t, render=t != last_cam)
+                    last_cam, last_cam_wall = t, now
                 if not busy:
                     time.sleep(0.001)
                     was_busy = False

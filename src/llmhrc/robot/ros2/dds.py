@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 PROFILE = "fastdds_shm.xml"
+SWITCH_INTERVAL_S = 0.0005  # the GIL switch interval in a process that talks ROS 2
 
 
 def prepare_environment() -> None:

@@ -4,6 +4,7 @@ arrives, and the action servers it offers, as blocking calls with bounded waits.
 from __future__ import annotations
 
 import contextlib
+import sys
 import threading
 import time
 from collections import deque
@@ -15,7 +16,7 @@ import numpy as np
 
 from llmhrc.core import LlmhrcError
 from llmhrc.robot.ros2.convert import MessageError, image_array, set_stamp, stamp_seconds
-from llmhrc.robot.ros2.dds import prepare_environment, ros_available
+from llmhrc.robot.ros2.dds import SWITCH_INTERVAL_S, prepare_environment, ros_available
 from llmhrc.robot.ros2.mapping import Ros2Mapping
 
 HISTORY = 400  # joint states kept (4 s at 100 Hz) to find the joints at an image's stamp
@@ -67,6 +68,9 @@ class Ros2Link:
         if missing:
             raise RobotLinkError(missing)
         prepare_environment()
+        # the executor's threads answer cancels and results; the default 5 ms GIL switch interval
+        # lets a busy thread (the physics, a frame being copied) keep them waiting
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         import rclpy
         from control_msgs.action import FollowJointTrajectory, GripperCommand
         from nav_msgs.msg import Odometry
