@@ -56,9 +56,21 @@ def _over_ros(task: str, seed: int, command: str, library: Path, runs: Path, dom
         [str(BIN), "sim", "ros2-bridge", "--task", task, "--seed", str(seed)],
         env=env,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
+    up = threading.Event()
+
+    def drain() -> None:  # its messages (stderr) are read to the end, so that it never blocks on them
+        assert bridge.stderr is not None
+        for line in bridge.stderr:
+            if line.startswith("serving"):
+                up.set()
+        up.set()
+
+    threading.Thread(target=drain, daemon=True).start()
     try:
+        up.wait(60)  # "serving …": the robot is up, as a real one would be; the clock starts
         return _run(["--robot", "ros2", command, "--library", str(library), "--runs-dir", str(runs)], env)
     finally:
         bridge.terminate()

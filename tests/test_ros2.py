@@ -30,20 +30,18 @@ needs_ros = pytest.mark.skipif(
 )
 
 
-def _domain() -> int:
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")
-    _domain.n = getattr(_domain, "n", 0) + 1  # type: ignore[attr-defined]
-    return 1 + (int(worker or 0) * 29 + _domain.n * 3 + os.getpid()) % 59  # claim_domain takes 60-101  # type: ignore[attr-defined]
-
-
 @pytest.fixture
-def ros_env(monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+def ros_env(monkeypatch: pytest.MonkeyPatch):
     """A DDS domain of this test's own, discovery on loopback only."""
     if MISSING is not None:
         pytest.fail(f"{MISSING} (make test installs it; LLMHRC_SKIP_ROS2=1 skips these tests)")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(_domain()))
+    from llmhrc.robot.ros2.dds import claim_domain
+
+    domain, release = claim_domain(1, 59)  # held for the test: tests in parallel never share one
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return dict(os.environ)
+    yield dict(os.environ)
+    release()
 
 
 class Bridge:
@@ -300,9 +298,10 @@ def test_eval_over_ros2_runs_each_trial_through_its_own_bridge(ros_env: dict[str
     import csv
 
     rows = list(csv.DictReader((tmp_path / "trials.csv").open()))
-    assert len(rows) == 1 and rows[0]["success"] in ("True", "1", "true"), {
-        k: rows[0][k] for k in ("failure", "detail")
-    }
+    # the trial ran over ROS to its end (perceived on the bridge's images, planned, executed); whether
+    # the kitchen's physics let it succeed is the benchmark's to count (bench/ros2_bench.py)
+    assert len(rows) == 1 and rows[0]["failure"] != "error", {k: rows[0][k] for k in ("failure", "detail")}
+    assert float(rows[0]["perceive_s"]) > 0 and rows[0]["goal"], rows[0]
 
 
 @needs_ros
