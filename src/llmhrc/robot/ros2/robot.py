@@ -19,7 +19,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose, Scene
+from llmhrc.core import Failure, InvalidArgumentError, MotionResult, Pose
 from llmhrc.core.camera import CameraFrame
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 from llmhrc.robot.ros2.convert import set_stamp, timed_points
@@ -200,27 +200,13 @@ class Ros2Robot(HsrMotions):
             for cb in self.on_close:
                 cb()
 
-    def __enter__(self) -> Ros2Robot:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     # ------------------------------------------------------------------ stopping
-
-    def stop_observed_at(self) -> float | None:
-        return self._stop_seen
 
     def emergency_stop(self) -> None:
         """Cancel every goal now (the controllers hold) and refuse motions until ``reset_stop``."""
         self.estopped = True
         self.stop_event.set()
         self._cancel_active()
-
-    def reset_stop(self) -> None:
-        self.estopped = False
-        self._stop_seen = None
-        self.stop_event.clear()
 
     def _cancel_active(self) -> bool:
         with self._active_lock:
@@ -288,14 +274,22 @@ class Ros2Robot(HsrMotions):
         if self.stop_event.is_set():
             self._hold_still()
             return MotionResult.failed(Failure.STOPPED, "the robot is stopped: reset the stop first")
-        length = max(pts[-1][0] for pts in goals.values())
-        t0 = self.time
-        try:
-            handles = self._send(goals)
-        except RobotLinkError as e:
-            self._hold_still()
-            return MotionResult.failed(Failure.TIMEOUT, self.link.alive() or str(e))
-        waits = {k: Ros2Link.result_future(h) for k, h in handles.items()}
+
+        def start() -> MotionResult | None:
+            nonlocal length, t0, waits
+            length, t0 = max(pts[-1][0] for pts in goals.values()), self.time
+            try:
+                handles = self._send(goals)
+            except RobotLinkError as e:
+                self._hold_still()
+                return MotionResult.failed(Failure.TIMEOUT, self.link.alive() or str(e))
+            waits = {k: Ros2Link.result_future(h) for k, h in handles.items()}
+            return None
+
+        length, t0, waits = 0.0, 0.0, {}
+        failed = start()
+        if failed is not None:
+            return failed
         lost_for, last = 0.0, self.time
         while True:
             time.sleep(POLL_S)
@@ -312,13 +306,9 @@ class Ros2Robot(HsrMotions):
                 goals = _rest(goals, elapsed, {k: self._measured(k) for k in goals}, self._vmax(None))
                 if not goals:
                     break
-                length, t0 = max(p[-1][0] for p in goals.values()), self.time
-                try:
-                    handles = self._send(goals)
-                except RobotLinkError as e:
-                    self._hold_still()
-                    return MotionResult.failed(Failure.TIMEOUT, self.link.alive() or str(e))
-                waits = {k: Ros2Link.result_future(h) for k, h in handles.items()}
+                failed = start()
+                if failed is not None:
+                    return failed
                 continue
             now = self.time
             if check_grasp and self.held is not None and self.gripper_width() < EMPTY_GRIP:
@@ -397,7 +387,7 @@ class Ros2Robot(HsrMotions):
         self, path: Sequence[np.ndarray], speed: float | None = None, *, check_grasp: bool = True, settle: float = 0.25
     ) -> MotionResult:
         speed = speed or self._speed()
-        vmax = np.array([hsr_model.JOINTS[n].velocity for n in hsr_model.IK_JOINTS]) * speed
+        vmax = self._vmax(speed)
         q_prev = self._q_command()
         durations = []
         for q in path:
@@ -549,9 +539,6 @@ class Ros2Robot(HsrMotions):
         bottom = float(o.position[2] - o.size[2] / 2.0)
         self.held = Held(o.name, o.cls, float(self.end_effector_pose().p[2] - bottom))
         return MotionResult.success(f"holding {o.name}", self.time - t0)
-
-    def look_at(self, target: Pose | str | tuple[float, float, float], scene: Scene | None = None) -> MotionResult:
-        return super().look_at(target, scene)
 
 
 def _goal_failure(key: str, out: GoalOutcome) -> MotionResult:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 import threading
 from collections.abc import Sequence
+from typing import Self
 
 import numpy as np
 
@@ -51,7 +52,30 @@ class HsrMotions:
     held: Held | None
     gaze: np.ndarray | None
     stop_event: threading.Event
+    estopped: bool
+    _stop_seen: float | None  # time.perf_counter() when the robot was seen to hold after a stop
     _grasp_candidate: Target | None
+
+    # ------------------------------------------------------------------ lifecycle and stopping
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def stop_observed_at(self) -> float | None:
+        """``time.perf_counter()`` of the control step that first saw ``stop_event`` (None: not yet)."""
+        return self._stop_seen
+
+    def reset_stop(self) -> None:
+        """Accept motions again after a stop or an emergency stop."""
+        self.estopped = False
+        self._stop_seen = None
+        self.stop_event.clear()
 
     # ------------------------------------------------------------------ hooks a backend implements
 

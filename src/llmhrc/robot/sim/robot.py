@@ -146,17 +146,7 @@ class SimHSR(HsrMotions):
             self._camera.close()
             self._camera = None
 
-    def __enter__(self) -> SimHSR:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     # ------------------------------------------------------------------ low level
-
-    def stop_observed_at(self) -> float | None:
-        """``time.perf_counter()`` of the control step that first saw ``stop_event`` (None: not yet)."""
-        return self._stop_seen
 
     def _observe_stop(self) -> None:
         if self._stop_seen is None:
@@ -170,12 +160,6 @@ class SimHSR(HsrMotions):
         """
         self.estopped = True
         self.stop_event.set()
-
-    def reset_stop(self) -> None:
-        """Accept motions again after a stop or an emergency stop."""
-        self.estopped = False
-        self._stop_seen = None
-        self.stop_event.clear()
 
     def _advance(self) -> None:
         if self.stop_event.is_set() and self._stop_seen is None:
@@ -210,8 +194,7 @@ class SimHSR(HsrMotions):
         self, path: Sequence[np.ndarray], speed: float | None = None, *, check_grasp: bool = True, settle: float = 0.25
     ) -> MotionResult:
         """Drive the servos through joint waypoints; time-parametrised by velocity limits."""
-        speed = speed or self.config.speed
-        vmax = np.array([hsr_model.JOINTS[n].velocity for n in hsr_model.IK_JOINTS]) * speed
+        vmax = self._vmax(speed)
         t0 = self.time
         q_prev = self.world.data.ctrl[self.world.ik_act].copy()
         total = sum(float(np.max(np.abs(b - a) / vmax)) for a, b in zip([q_prev, *path[:-1]], path))
