@@ -101,8 +101,10 @@ def tasks(seeds: int, work: Path) -> dict:
             {"seed": seed, "success": out.get("success"), "wall_s": round(wall, 2), "reason": out.get("reason")}
         )
         print("roast_apple", roast[-1], flush=True)
-    ip = [r["in_process"]["wall_s"] for r in rows]
-    ros = [r["ros2"]["wall_s"] for r in rows]
+    # wall time only where both sides did the whole task (a refusal ends a run early)
+    both = [r for r in rows if r["in_process"]["success"] and r["ros2"]["success"]]
+    ip = [r["in_process"]["wall_s"] for r in both]
+    ros = [r["ros2"]["wall_s"] for r in both]
     return {
         "warm_up_apple": rows,
         "warm_up_apple_success": {
@@ -110,7 +112,7 @@ def tasks(seeds: int, work: Path) -> dict:
             "ros2": sum(bool(r["ros2"]["success"]) for r in rows),
             "of": seeds,
         },
-        "wall_s_median": {"in_process": float(np.median(ip)), "ros2": float(np.median(ros))},
+        "wall_s_median": {"in_process": float(np.median(ip)), "ros2": float(np.median(ros)), "seeds": len(both)},
         "wall_ratio_median": round(float(np.median(np.array(ros) / np.array(ip))), 3),
         "roast_apple": roast,
         "roast_apple_success": {"ros2": sum(bool(r["success"]) for r in roast), "of": seeds},
@@ -209,12 +211,15 @@ def stops(n: int, domain: int) -> dict:
     try:
         robot, world = ros2_task()
         scene = world.known_scene()
-        targets = ["apple", "microwave_handle", "init"]
+        targets = ["apple", "microwave_handle", "oven_handle"]  # each a long move from init
         for i in range(n):
             out: list = []
             th = threading.Thread(target=lambda t=targets[i % 3], o=out: o.append(robot.move_to_position(t, scene)))
+            start, deadline = robot.time, time.monotonic() + 10
             th.start()
-            time.sleep(rng.uniform(0.05, 0.4))  # motions run up to 10x real time over the bridge
+            under_way = rng.uniform(0.2, 1.0)  # robot seconds into the motion (up to 10x real time)
+            while robot.time < start + under_way and th.is_alive() and time.monotonic() < deadline:
+                time.sleep(0.002)
             asked = time.perf_counter()
             robot.stop_event.set()
             th.join(30)

@@ -158,11 +158,15 @@ def test_stop_mid_motion_over_ros_holds_within_100_ms(bridge: Bridge) -> None:
     try:
         scene = world.known_scene()
         latencies = []
-        for target in ("apple", "init", "microwave_handle"):  # three stops: their median (shared cores)
+        # three stops (their median: shared cores), each on a long move across the table
+        for target in ("apple", "microwave_handle", "apple"):
             out: list = []
+            start = robot.time
             th = threading.Thread(target=lambda t=target, o=out: o.append(robot.move_to_position(t, scene)))
             th.start()
-            time.sleep(0.4)  # under way
+            deadline = time.monotonic() + 10
+            while robot.time < start + 0.5 and time.monotonic() < deadline:  # under way
+                time.sleep(0.005)
             asked = time.perf_counter()
             robot.stop_event.set()
             th.join(20)

@@ -1,7 +1,8 @@
 """The simulated HSR served as a ROS 2 robot, on exactly the interface ``Ros2Robot`` expects.
 
 ``llmhrc sim ros2-bridge`` runs this: the MuJoCo kitchen's physics in one thread; joint states and
-odometry at 100 Hz and RGB-D with CameraInfo at 10 Hz; ``FollowJointTrajectory`` servers for the
+odometry at 100 Hz and RGB-D with CameraInfo at 10 Hz (of wall time at most, when faster than real
+time; lower while the clock stands); ``FollowJointTrajectory`` servers for the
 arm, the head and the omni base and a ``GripperCommand`` server, which drive the simulator's joint
 servos as ros2_control's controllers drive a real robot's (a new goal replaces the one running;
 a cancelled goal holds where the joints are). Messages are stamped with simulated time, which
@@ -38,7 +39,9 @@ STATE_PERIOD = 0.02
 STATE_WALL_PERIOD = 0.01
 SYNC_WALL_S = 0.03  # wall seconds after a goal arrives at real time: the rest of its batch arrives
 IDLE_PERIOD = 0.1  # wall seconds between the state's messages while the clock stands
-JOINTS_WALL_PERIOD = 0.005  # faster than real time, joint states at most this often (wall seconds)
+JOINTS_WALL_PERIOD = 0.01  # faster than real time, joint states at most this often (wall seconds): 100 Hz
+IDLE_JOINTS_PERIOD = 0.05  # while the clock stands, the unchanged joint states this often (wall seconds)
+IDLE_CAMERA_PERIOD = 0.5  # and the unchanged camera frame this often
 GRIPPER_S = 0.6  # the gripper's goals take this long (the simulator's gripper_control settles as long)
 
 
@@ -361,12 +364,14 @@ class SimBridge:
         """Step the simulation and publish until ``shutdown`` (or Ctrl-C).
 
         Simulated time advances only while a goal runs (the simulator keeps step with its client, as
-        a lock-stepped simulator does), at most ``max_speed`` times real time; while idle the
-        robot's state and the last camera frame are published again, at their wall-clock rates.
+        a lock-stepped simulator does), at most ``max_speed`` times real time. A frame is rendered
+        every ``CAMERA_PERIOD`` of both clocks while it runs and at once when it stops, with the joint
+        states of its stamp; while the clock stands, the unchanged state and frame are sent again
+        at lower rates (``IDLE_*``), which is all a client needs to know that the robot is there.
         """
         robot = self.robot
         last_cam = last_cam_wall = last_state = -1e9
-        last_joints_wall = last_state_wall = -1e9
+        last_joints = last_joints_wall = last_state_wall = -1e9
         wall0, sim0, was_busy = time.monotonic(), robot.time, False
         try:
             while not self._stop.is_set():
@@ -377,8 +382,15 @@ class SimBridge:
                         self._apply(robot.time)
                         robot.world.step(STEPS_PER_TICK)
                     t, now = robot.time, time.monotonic()
-                    if now - last_joints_wall >= JOINTS_WALL_PERIOD:
-                        last_joints_wall = now
+                    # a frame now: while running, on both clocks' period; the clock just stopped (a
+                    # goal ended, a restore): at once, as the client waits for that view
+                    if busy:
+                        cam = now - last_cam_wall >= CAMERA_PERIOD and t - last_cam >= CAMERA_PERIOD - 1e-9
+                    else:
+                        cam = t != last_cam or now - last_cam_wall >= IDLE_CAMERA_PERIOD
+                    period = JOINTS_WALL_PERIOD if busy or t != last_joints else IDLE_JOINTS_PERIOD
+                    if cam or now - last_joints_wall >= period:
+                        last_joints, last_joints_wall = t, now
                         self._publish_state(t)
                 # outside the lock (only this thread steps the physics): a cancel is never kept waiting
                 # behind a render
@@ -387,7 +399,7 @@ class SimBridge:
                 if (moved or now - last_state_wall >= IDLE_PERIOD) and now - last_state_wall >= STATE_WALL_PERIOD:
                     last_state, last_state_wall = t, now
                     self._publish_world(t)
-                if now - last_cam_wall >= CAMERA_PERIOD and (t - last_cam >= CAMERA_PERIOD - 1e-9 or not busy):
+                if cam:
                     self._publish_camera(t, render=t != last_cam)
                     last_cam, last_cam_wall = t, now
                 if not busy:
