@@ -22,8 +22,10 @@ from llmhrc.dmp import CartesianDMP, PoseTrajectory
 from llmhrc.runtime.events import EventBus, EventKind
 from llmhrc.runtime.session import PlanEditError
 from llmhrc.runtime.setup import SessionError
+from llmhrc.runtime.stereo_view import StereoView
 from llmhrc.skills.dmp_library import DMPLibrary, StoredSkill
 from llmhrc.teleop.devices import parse_message
+from llmhrc.teleop.vr import parse_vr_message
 from llmhrc.ui import create_app
 from llmhrc.ui.auth import ENV_VAR, WS_CLOSE_UNAUTHORIZED, resolve_token, token_matches
 
@@ -60,6 +62,7 @@ class FakeSession:
         self.calls: list[tuple[str, tuple[Any, ...]]] = []
         self.state = "review"
         self.frame: bytes | None = None
+        self.stereo = StereoView(object(), lambda: None)  # a robot without a stereo pair, no frame yet
         self.library = DMPLibrary.open(library)
         self.library.close()  # the fake reads it afresh on each request (the Session keeps a snapshot)
 
@@ -114,6 +117,11 @@ class FakeSession:
 
     def teleop_lost(self, why: str = "the browser disconnected") -> None:
         self._record("teleop_lost", why)
+
+    def vr(self, message: str | dict[str, Any]) -> dict[str, Any]:
+        parse_vr_message(message)  # raises TeleopMessageError as the real session does
+        self._record("vr", message)
+        return {"driving": self.state == "teaching", "frame": 0}
 
     def teach_stop(self) -> dict[str, Any]:
         self._record("teach_stop")
@@ -310,6 +318,31 @@ def test_teleop_messages_over_the_websocket_reach_the_session(client, session):
         ws.send_text(json.dumps({"type": "launch"}))
         assert "unknown websocket message type" in json.loads(ws.receive_text())["detail"]
     assert session.calls[0] == ("teleop", ({"vx": 0.05, "wz": 0.2},))
+
+
+def test_vr_messages_over_the_websocket_reach_the_session_and_bad_ones_are_refused_and_logged(client, session, caplog):
+    session.state = "teaching"
+    with caplog.at_level("INFO", logger="llmhrc.ui"), client.websocket_connect(WS, headers=GOOD) as ws:
+        ws.send_text(json.dumps({"type": "vr", "active": True, "tracked": True, "head": [30, -20]}))
+        ws.send_text(json.dumps({"type": "vr", "active": True, "hand": [0, 9, 0]}))
+        reply = json.loads(ws.receive_text())
+        assert reply["kind"] == "error" and "hand[1] (metres) = 9 is outside" in reply["detail"]
+    assert session.calls[0] == ("vr", ({"active": True, "tracked": True, "head": [30, -20]},))
+    assert [c for c in session.calls if c[0] == "vr"] == session.calls[:1]  # the bad one never reached it
+    assert "refused a VR message" in caplog.text
+    deadline = time.monotonic() + 5.0  # it drove: its close ends the demonstration, as for the joystick
+    while "teleop_lost" not in session.moved() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert "teleop_lost" in session.moved()
+
+
+def test_the_stereo_route_needs_the_token_and_shows_the_head_camera_until_the_pair_renders(client, session):
+    assert client.get("/api/stereo.jpg").status_code == 401
+    assert client.get("/api/stereo.jpg", headers=GOOD).status_code == 204  # no frame at all yet
+    session.stereo = StereoView(object(), lambda: np.full((48, 64, 3), 200, np.uint8))
+    r = client.get("/api/stereo.jpg", headers=GOOD)
+    assert r.status_code == 200 and r.content[:2] == b"\xff\xd8"
+    assert r.headers["x-frame"] == "0" and r.headers["x-stereo"] == "0"
 
 
 def test_a_teleoperating_browser_that_disconnects_ends_the_demonstration(client, session):

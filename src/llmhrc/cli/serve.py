@@ -63,6 +63,16 @@ def serve(
     robot: RobotOpt = "sim",
     lora: Lora = None,
     threads: Threads = 2,
+    https: Annotated[
+        bool,
+        typer.Option(
+            "--https",
+            help="serve over HTTPS (a headset's browser needs it for VR): a self-signed certificate made on "
+            "first use under the data folder, or --cert/--key",
+        ),
+    ] = False,
+    cert: Annotated[Path | None, typer.Option(help="with --https: your certificate (PEM)")] = None,
+    key: Annotated[Path | None, typer.Option(help="with --https: its private key (PEM)")] = None,
 ) -> None:
     """Serve the web supervisor: chat, plan tree, head camera, pause / stop / e-stop, teaching, the skill library.
 
@@ -89,10 +99,20 @@ def serve(
             "use --token-file or the LLMHRC_TOKEN environment variable instead"
         )
     _check_address(host, port)
+    if (cert is not None or key is not None) and not https:
+        raise typer.BadParameter("--cert and --key go with --https")
+    tls: tuple[Path, Path] | None = None
+    if https:
+        from llmhrc.ui.tls import CertificateError, certificate
+
+        try:
+            tls = certificate(cert, key, host)
+        except CertificateError as e:
+            raise typer.BadParameter(str(e)) from None
     if not _is_loopback(host):
         console.print(
-            f"[yellow]warning:[/] listening on {host}: anyone who can reach it and has the token can move the robot, "
-            "and the token travels in plain HTTP; prefer 127.0.0.1 with an SSH tunnel"
+            f"[yellow]warning:[/] listening on {host}: anyone who can reach it and has the token can move the robot"
+            + ("" if tls else ", and the token travels in plain HTTP; prefer --https, or 127.0.0.1 with an SSH tunnel")
         )
 
     import uvicorn
@@ -122,10 +142,13 @@ def serve(
     try:
         app = create_app(session, secret, hosts=allowed_hosts(host, allow_host or ()))
         shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
-        base = f"http://{_url_host(shown)}:{port}"
+        base = f"{'https' if tls else 'http'}://{_url_host(shown)}:{port}"
         console.print(f"supervisor: [bold]{base}/?token={secret}[/]", highlight=False, soft_wrap=True)
         console.print(f"API docs:   {base}/docs (Authorize with the token)", highlight=False, soft_wrap=True)
-        uvicorn.run(app, host=host, port=port, log_level="warning")
+        if tls is not None:
+            console.print(f"certificate: {tls[0]} (self-signed unless yours: the browser asks to trust it once)")
+        ssl = {"ssl_certfile": str(tls[0]), "ssl_keyfile": str(tls[1])} if tls else {}
+        uvicorn.run(app, host=host, port=port, log_level="warning", **ssl)  # type: ignore[arg-type]
     finally:
         session.close()
         backend.close()

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+
 from llmhrc.core import Pose, Scene
 from llmhrc.core.camera import CameraFrame
 from llmhrc.robot.targets import Held
@@ -107,6 +109,20 @@ class Gazes(Protocol):
     """Keeps its head on a point while it moves (None: the head stays where it is)."""
 
     gaze: object
+
+
+@runtime_checkable
+class PointsHead(Protocol):
+    """Turns its head to a pan and tilt without waiting (a person's head in VR turns it)."""
+
+    def point_head(self, pan: float, tilt: float) -> tuple[float, float]: ...
+
+
+@runtime_checkable
+class StreamsStereo(Protocol):
+    """Calls each of ``on_stereo`` with its stereo pair (left, right RGB) while any listen (VR)."""
+
+    on_stereo: list[Callable[[np.ndarray, np.ndarray], None]]
 
 
 @runtime_checkable

@@ -58,6 +58,7 @@ from llmhrc.runtime.setup import (
     sim_robot,
 )
 from llmhrc.runtime.states import State
+from llmhrc.runtime.stereo_view import StereoView
 from llmhrc.runtime.teach import (
     TeachProposal,
     fit_demonstration,
@@ -78,6 +79,7 @@ from llmhrc.skills.dmp_library import (
 from llmhrc.skills.learned import LearnedSkill
 from llmhrc.teleop.devices import BrowserTeleoperator, Teleoperator
 from llmhrc.teleop.recorder import DemonstrationError
+from llmhrc.teleop.vr import VRTeleoperator, WithVR, parse_vr_message
 
 
 class PlanEditError(SessionError):
@@ -131,6 +133,7 @@ class Session:
         self._frame: np.ndarray | None = None
         if isinstance(self.robot, StreamsFrames):
             self.robot.on_frame.append(self._on_frame)
+        self.stereo = StereoView(self.robot, lambda: self._frame)  # a person in VR: what they see
         self._planner = planner
         self._owns_backend = planner is None
         self.runs_dir = cfg.runs_dir or data_home() / "runs"
@@ -152,6 +155,7 @@ class Session:
         self.proposal: TeachProposal | None = None
         self._teaching: int | None = None
         self._teleop: BrowserTeleoperator | None = None
+        self._vr: VRTeleoperator | None = None
         self._lost = ""
         self._status: dict[tuple[int, int], str] = {}
         self._snapshots: dict[int, object] = {}  # before each sub-task, where the robot can snapshot
@@ -377,6 +381,7 @@ class Session:
                 raise SessionError(f"'{self.plan.subtasks[k].description}' cannot be taught here")
             self._teaching = k
             self._teleop = BrowserTeleoperator() if who == "browser" else None
+            self._vr = VRTeleoperator() if who == "browser" else None
             self.control.reset()
             self._start(self._teach_work, k, who)
             self.state = State.TEACHING  # teleop messages are taken from now on
@@ -387,6 +392,21 @@ class Session:
         if t is None or self.state not in (State.TEACHING, State.PAUSED):
             raise SessionError("not teaching with the browser: start teaching first")
         t.feed(message)
+
+    def vr(self, message: str | bytes | dict) -> dict[str, Any]:
+        """One message from a headset in the page (see ``teleop.vr``): while teaching with the browser
+        it drives the robot; at any time it keeps the stereo view rendering. Returns whether it drove
+        and the number of the latest stereo pair.
+
+        Raises:
+            TeleopMessageError: a malformed message (nothing changes).
+        """
+        vr = self._vr
+        driving = vr is not None and self.state in (State.TEACHING, State.PAUSED)
+        msg = vr.feed(message) if driving and vr is not None else parse_vr_message(message)
+        if msg.active:
+            self.stereo.touch()
+        return {"driving": driving, "frame": self.stereo.count}
 
     def teleop_lost(self, why: str = "the browser disconnected") -> None:
         """The teleoperating browser went away mid-teach: the hand stops, nothing is saved."""
@@ -470,7 +490,7 @@ class Session:
             had_proposal = self.proposal is not None
             self.proposal = None
             self._teaching = None
-            self._teleop = None
+            self._teleop = self._vr = None
             self._lost = ""
             self.control.reset()
             self.state = State.NEEDS_HELP
@@ -519,6 +539,7 @@ class Session:
 
     def close(self) -> None:
         self.control.stop()
+        self.stereo.detach()
         self._worker.close(self.robot.close)  # the renderer is freed on the thread that made it
         self.library.close()
         if self._owns_backend and self._planner is not None:
@@ -760,7 +781,7 @@ class Session:
             if not isinstance(self.robot, Servoing):
                 raise DemonstrationError("this robot does not servo, so it cannot be teleoperated or taught")
             teleop: Teleoperator = (
-                self._teleop
+                WithVR(self._vr or VRTeleoperator(), self._teleop)
                 if who == "browser" and self._teleop
                 else make_demonstrator(who, self.robot, task, self.config.seed, 25.0)
             )
@@ -775,7 +796,7 @@ class Session:
         except DemonstrationError as e:
             hold_still(self.robot)
             why = f"{self._lost}: {e}" if self._lost else str(e)
-            self._teleop, self._teaching, self._lost = None, None, ""
+            self._teleop, self._vr, self._teaching, self._lost = None, None, None, ""
             self.reason = why
             self.control.reset()
             self.state = State.NEEDS_HELP
@@ -806,7 +827,7 @@ class Session:
             ),
         )
         self._taught.add(k)
-        self._teleop = None
+        self._teleop = self._vr = None
         self.proposal = None
         self.verdict = self._verdict()  # with the taught skills
         self.reason = ""

@@ -2,9 +2,10 @@
 
 Every tick a ``Teleoperator`` is shown the robot's state and answers a ``TeleopCommand``: a
 Cartesian velocity of the grasp site (linear m/s, angular rad/s about the hand, in the robot's
-base frame or the world frame), an optional gripper command, and the flags ``mark`` (cut the
-demonstration into segments here) and ``done``. Devices: the terminal keyboard, a browser
-joystick/gamepad fed by JSON messages (the adapter; the websocket comes with the web UI), and
+base frame or the world frame) or a position for it to go to, an optional gripper command and head
+pan/tilt, and the flags ``mark`` (cut the demonstration into segments here) and ``done``. Devices:
+the terminal keyboard, a browser joystick/gamepad fed by JSON messages (the adapter; the websocket
+comes with the web UI), a VR headset and controller (``teleop.vr``), and
 ``teleop.scripted.ScriptedDemonstrator``, which stands in for a person.
 """
 
@@ -59,6 +60,8 @@ class TeleopCommand:
     gripper: GripperCommand = None  # "open", "close", "close_low", a width in metres, or None: no change
     mark: bool = False  # a segment boundary of the demonstration
     done: bool = False  # the demonstration is finished
+    position: Vec3 | None = None  # a world-frame hand position to go to (VR's clutch), instead of ``linear``
+    head: tuple[float, float] | None = None  # the head's pan and tilt (radians) to turn to, or None
 
 
 STILL = TeleopCommand()

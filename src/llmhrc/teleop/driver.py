@@ -1,7 +1,8 @@
 """Run a teleoperator on a robot that servos (``robot.abilities.Servoing``) at a fixed rate, recording.
 
 Each tick the driver shows the teleoperator the robot's state, takes its velocity command (clipped
-to ``MAX_LINEAR`` / ``MAX_ANGULAR``), integrates it into a commanded grasp-site pose and hands that
+to ``MAX_LINEAR`` / ``MAX_ANGULAR``; a position command becomes the velocity towards it), integrates
+it into a commanded grasp-site pose, turns the head where the command says, and hands that
 pose to the robot's ``servo`` (the simulated HSR's clips it to the workspace and solves whole-body
 IK within joint and velocity limits). Where the robot could not follow (out of reach, too fast),
 the command is re-anchored to what it reached, so it never runs ahead of the hand.
@@ -18,7 +19,7 @@ import numpy as np
 from llmhrc.core import Pose
 from llmhrc.core.geometry import axis_angle, rot_z
 from llmhrc.core.plan import GRIPPER_MAX_WIDTH
-from llmhrc.robot.abilities import Servoing
+from llmhrc.robot.abilities import PointsHead, Servoing
 from llmhrc.teleop.devices import MAX_ANGULAR, MAX_LINEAR, TeleopCommand, Teleoperator, TeleopState
 from llmhrc.teleop.recorder import Recorder
 
@@ -117,11 +118,15 @@ def drive(
         if cmd.gripper is not None:
             robot.set_gripper(cmd.gripper)
             grip = commanded_width(cmd.gripper)
+        if cmd.head is not None and isinstance(robot, PointsHead):
+            robot.point_head(*cmd.head)
         lin, ang = to_world(cmd, state.base[2])
         # the velocities hold over the robot time that really passed: a robot over a network may take
         # longer than a tick per step (the simulator takes exactly one)
         elapsed = float(np.clip(state.time - t_prev, dt, MAX_TICK_STRETCH * dt)) if ticks else dt
         t_prev = state.time
+        if cmd.position is not None:  # towards the position, no faster than MAX_LINEAR
+            lin = _clip((np.asarray(cmd.position, float) - cmd_pose.p) / elapsed, MAX_LINEAR)
         cmd_pose = integrate(cmd_pose, lin, ang, elapsed)
         step = robot.servo(cmd_pose, dt)
         if not step.converged or step.limited:

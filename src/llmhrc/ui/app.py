@@ -43,6 +43,7 @@ from llmhrc.core.jsonsafe import loads as json_loads
 from llmhrc.core.text import MAX_COMMAND_LENGTH, command_text
 from llmhrc.runtime.events import Event, EventBus
 from llmhrc.runtime.session_views import SessionStatus
+from llmhrc.runtime.stereo_view import StereoView
 from llmhrc.ui.auth import LOCAL_HOSTS, TokenMiddleware, send_http_error
 
 STATIC = Path(__file__).parent / "static"
@@ -95,12 +96,16 @@ class SupervisedSession(Protocol):
     def teach_start(self, subtask: int | None, demonstrator: str) -> None: ...
     def teleop(self, message: str | dict[str, Any]) -> None: ...
     def teleop_lost(self, why: str = ...) -> None: ...
+    def vr(self, message: str | dict[str, Any]) -> dict[str, Any]: ...
     def teach_stop(self) -> dict[str, Any]: ...
     def teach_save(self, names: dict[str, str] | None = None, replace: bool = False) -> dict[str, Any]: ...
     def teach_discard(self) -> None: ...
     def status(self) -> SessionStatus: ...
     def camera_jpeg(self) -> bytes | None: ...
     def taught_skills(self) -> list[Any]: ...
+
+    @property
+    def stereo(self) -> StereoView: ...
 
 
 # --- request bodies -------------------------------------------------------------------------------
@@ -471,6 +476,21 @@ def _api(session: SupervisedSession, plots: _PlotCache) -> APIRouter:
             return Response(status_code=204, headers=NO_STORE)
         return Response(jpeg, media_type="image/jpeg", headers=NO_STORE)
 
+    @api.get(
+        "/stereo.jpg",
+        tags=["teach"],
+        response_class=Response,
+        responses={200: {"content": {"image/jpeg": {}}}, 204: {"description": "no frame yet"}},
+    )
+    def stereo() -> Response:
+        """The robot's eyes for VR: left | right side by side (the head camera twice on a robot without a
+        stereo pair). The pair renders only while a headset sends VR messages; ``X-Frame`` numbers it."""
+        out = session.stereo.jpeg()
+        if out is None:
+            return Response(status_code=204, headers=NO_STORE)
+        headers = {**NO_STORE, "X-Frame": str(out[0]), "X-Stereo": "1" if session.stereo.stereo else "0"}
+        return Response(out[1], media_type="image/jpeg", headers=headers)
+
     return api
 
 
@@ -649,8 +669,15 @@ async def _handle_message(session: SupervisedSession, text: str) -> tuple[dict[s
     kind = data.pop("type")
     if kind == "ping":
         return {"kind": "pong"}, False
+    if kind == "vr":
+        try:
+            out = await run_in_threadpool(session.vr, data)
+        except (LlmhrcError, ValueError) as e:
+            log.info("refused a VR message: %s", _clip(_message(e)))
+            return _ws_error(_clip(_message(e))), False
+        return None, bool(out["driving"])
     if kind != "teleop":
-        return _ws_error(f"unknown websocket message type {_clip(repr(kind), 60)}; use teleop or ping"), False
+        return _ws_error(f"unknown websocket message type {_clip(repr(kind), 60)}; use teleop, vr or ping"), False
     try:
         await run_in_threadpool(session.teleop, data)
     except (LlmhrcError, ValueError) as e:

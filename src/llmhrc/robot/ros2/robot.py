@@ -454,6 +454,11 @@ class Ros2Robot(HsrMotions):
         failed = self._run_goals({"head": [(dur, target)]})
         return failed or MotionResult.success()
 
+    def _command_head(self, pan: float, tilt: float) -> None:
+        target = np.array([pan, tilt])
+        dur = max(4 * CONTROL_DT, float(np.max(np.abs(target - np.array(self._head())))) / 1.0)
+        self._send({"head": [(dur, target)]})  # replaces the head's last goal; nothing waits for it
+
     # ------------------------------------------------------------------ the gripper
 
     def _send_gripper(self, width: float, effort: float) -> Any:

@@ -114,3 +114,30 @@ class HeadCamera:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+class StereoCamera:
+    """Renders the head's stereo pair (``hsr_model.STEREO_CAMERAS``), RGB only: the person's eyes in VR."""
+
+    def __init__(
+        self, model: mujoco.MjModel, width: int = hsr_model.CAMERA_WIDTH, height: int = hsr_model.CAMERA_HEIGHT
+    ):
+        self.model = model
+        self.width, self.height = width, height
+        self._cams = tuple(model.camera(name).id for name in hsr_model.STEREO_CAMERAS)
+        self._renderer: mujoco.Renderer | None = None
+
+    def frames(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The left and right images, (H, W, 3) uint8 each."""
+        if self._renderer is None:
+            self._renderer = open_renderer(self.model, self.height, self.width)
+        out = []
+        for cam in self._cams:
+            self._renderer.update_scene(data, camera=cam)
+            out.append(self._renderer.render().copy())
+        return out[0], out[1]
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

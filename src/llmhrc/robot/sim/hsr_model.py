@@ -20,6 +20,11 @@ CAMERA_HEIGHT = 480
 CAMERA_HFOV_DEG = 58.0
 CAMERA_FY = (CAMERA_WIDTH / 2.0) / np.tan(np.radians(CAMERA_HFOV_DEG / 2.0))
 CAMERA_FOVY_DEG = float(np.degrees(2.0 * np.arctan((CAMERA_HEIGHT / 2.0) / CAMERA_FY)))
+# the HSR-B's head stereo pair (hsrb_description): 0.14 m apart, 0.99483 x 0.75049 rad field of view,
+# 2 cm ahead of and 6.1 cm above the tilt axis; the person's eyes in VR
+STEREO_OFFSET = (0.02, 0.07, 0.061)  # the left camera's position on the head's tilt link (the right: -y)
+STEREO_FOVY_DEG = float(np.degrees(0.75049))
+STEREO_CAMERAS = ("head_l_stereo", "head_r_stereo")
 
 FINGER_MAX = GRIPPER_MAX_WIDTH / 2  # each finger's travel from the centre
 GRASP_SITE_DEPTH = 0.055  # grasp site ahead of the palm, along the approach axis
@@ -96,6 +101,7 @@ def robot_body_xml(*, ik_only: bool = False, base_x_max: float = 3.0) -> str:
     ``ik_only`` leaves out the head and fingers.
     """
     gc = ' gravcomp="1"'
+    sx, sy, sz = STEREO_OFFSET
     fingers = (
         ""
         if ik_only
@@ -129,6 +135,10 @@ def robot_body_xml(*, ik_only: bool = False, base_x_max: float = 3.0) -> str:
             <geom class="robot_dark" type="box" size="0.01 0.09 0.02" pos="-0.088 0 0.2152"/>
             <camera name="head_rgbd" pos="-0.0798 0.022 0.2152" xyaxes="0 -1 0 0 0 1"
                     fovy="{CAMERA_FOVY_DEG:.4f}"/>
+            <camera name="{STEREO_CAMERAS[0]}" pos="{sx} {sy} {sz}" xyaxes="0 -1 0 0 0 1"
+                    fovy="{STEREO_FOVY_DEG:.4f}"/>
+            <camera name="{STEREO_CAMERAS[1]}" pos="{sx} {-sy} {sz}" xyaxes="0 -1 0 0 0 1"
+                    fovy="{STEREO_FOVY_DEG:.4f}"/>
           </body>
         </body>
       </body>"""

@@ -149,6 +149,10 @@ class HsrMotions:
         """Turn the head to ``pan``/``tilt`` (within limits) and wait until it is there."""
         raise NotImplementedError
 
+    def _command_head(self, pan: float, tilt: float) -> None:
+        """Start turning the head to ``pan``/``tilt`` (within limits); do not wait."""
+        raise NotImplementedError
+
     # ------------------------------------------------------------------ planning
 
     def _plan_cartesian(
@@ -626,6 +630,17 @@ class HsrMotions:
         else:
             p = np.asarray(target, dtype=float)
         return self._point_head(p)
+
+    def point_head(self, pan: float, tilt: float) -> tuple[float, float]:
+        """Start turning the head to ``pan``, ``tilt`` (radians; clipped to its limits) without waiting
+        (teleoperation: a person's head in VR); returns what was commanded."""
+        pj, tj = hsr_model.JOINTS["head_pan"], hsr_model.JOINTS["head_tilt"]
+        if not (np.isfinite(pan) and np.isfinite(tilt)):
+            raise InvalidArgumentError(f"point_head({pan}, {tilt}): pan and tilt must be finite radians")
+        pan, tilt = float(np.clip(pan, pj.lower, pj.upper)), float(np.clip(tilt, tj.lower, tj.upper))
+        self.gaze = None
+        self._command_head(pan, tilt)
+        return pan, tilt
 
     def _head_angles(self, p: np.ndarray, base: tuple[float, float, float] | None = None) -> tuple[float, float]:
         """Pan and tilt that point the head at world point ``p`` from base pose ``base``."""

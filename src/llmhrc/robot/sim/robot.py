@@ -19,7 +19,7 @@ from llmhrc.core.camera import CameraFrame
 from llmhrc.core.geometry import mat_to_quat
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 from llmhrc.robot.sim import hsr_model, kitchen
-from llmhrc.robot.sim.camera import HeadCamera
+from llmhrc.robot.sim.camera import HeadCamera, StereoCamera
 from llmhrc.robot.sim.ik import WholeBodyIK
 from llmhrc.robot.sim.motions import MAX_MOTION_S, HsrMotions
 from llmhrc.robot.sim.world import World
@@ -38,11 +38,13 @@ class SimConfig:
         speed: fraction of the joint velocity limits used by motions.
         weld_fallback: attach grasped objects with a weld constraint (off: friction only).
         render_hz: rate at which ``on_frame`` callbacks get a camera frame while moving.
+        stereo_hz: rate (simulated) at which ``on_stereo`` callbacks get the stereo pair while any listen.
     """
 
     speed: float = 0.7
     weld_fallback: bool = False
     render_hz: float = 10.0
+    stereo_hz: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,10 @@ class SimHSR(HsrMotions):
         self.on_tick: list[Callable[[], None]] = []
         self._camera: HeadCamera | None = None
         self._render_every = max(1, round(1.0 / (self.config.render_hz * CONTROL_DT)))
+        # the stereo pair, rendered only while someone listens (a person in VR)
+        self.on_stereo: list[Callable[[np.ndarray, np.ndarray], None]] = []
+        self._stereo: StereoCamera | None = None
+        self._stereo_every = max(1, round(1.0 / (self.config.stereo_hz * CONTROL_DT)))
         self._tick = 0
         self.gaze: np.ndarray | None = None  # world point the head keeps looking at while moving
         self._scratch: mujoco.MjData | None = None  # for follow's collision check
@@ -141,10 +147,19 @@ class SimHSR(HsrMotions):
     def camera_frame(self, *, segmentation: bool = False) -> CameraFrame:
         return self.camera.frame(self.world.data, segmentation=segmentation)
 
+    def stereo_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """The head's stereo pair now: left and right RGB."""
+        if self._stereo is None:
+            self._stereo = StereoCamera(self.world.model)
+        return self._stereo.frames(self.world.data)
+
     def close(self) -> None:
         if self._camera is not None:
             self._camera.close()
             self._camera = None
+        if self._stereo is not None:
+            self._stereo.close()
+            self._stereo = None
 
     # ------------------------------------------------------------------ low level
 
@@ -174,6 +189,10 @@ class SimHSR(HsrMotions):
             frame = self.camera_frame()
             for cb in self.on_frame:
                 cb(frame)
+        if self.on_stereo and self._tick % self._stereo_every == 0:
+            left, right = self.stereo_frames()
+            for scb in self.on_stereo:
+                scb(left, right)
 
     def settle(self, seconds: float) -> None:
         for _ in range(round(seconds / CONTROL_DT)):
@@ -275,6 +294,11 @@ class SimHSR(HsrMotions):
         w.data.ctrl[w.act["head_tilt"]] = tilt
         self.settle(0.6)
         return MotionResult.success()
+
+    def _command_head(self, pan: float, tilt: float) -> None:
+        w = self.world
+        w.data.ctrl[w.act["head_pan"]] = pan
+        w.data.ctrl[w.act["head_tilt"]] = tilt
 
     def set_gripper(self, command: str | float) -> None:
         """Start opening or closing the gripper without waiting (for teleoperation).

@@ -1,0 +1,218 @@
+"""A VR headset and hand controller (WebXR in the supervisor's page) as a teleoperator.
+
+The page sends one JSON message per XR frame (``parse_vr_message`` checks it):
+
+* ``head``: the headset's yaw and pitch in degrees (left and up positive) in the XR reference space,
+  which turn the robot's head (pan and tilt, within its limits);
+* ``tracked``: the headset is tracked (else everything holds);
+* ``hand``: the right controller's grip position in metres, XR axes (x right, y up, -z forward), or
+  null while the controller is not tracked (the hand holds);
+* ``grip``: the squeeze button, the clutch: while it is held, the hand follows the controller's
+  displacement since the squeeze, times ``scale``, in the robot's base frame (forward is forward);
+* ``trigger`` (0 to 1): the gripper, open to closed; ``mark`` and ``done``: the A and B buttons.
+
+Dead-man rules: the hand holds when the grip is released, when the page leaves VR (``active`` false)
+or loses tracking (``tracked`` false), and when no message has come for ``timeout_s`` (a lost
+websocket). The head holds where it was.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from llmhrc.core.geometry import rot_z
+from llmhrc.core.plan import GRIPPER_MAX_WIDTH
+from llmhrc.teleop.devices import STILL, GripperCommand, TeleopCommand, Teleoperator, TeleopMessageError, TeleopState
+
+VR_KEYS = ("active", "tracked", "head", "hand", "grip", "trigger", "mark", "done", "scale", "seq")
+HAND_RANGE_M = 5.0  # a controller further than this from the reference space's origin is an error
+SCALE_RANGE = (0.1, 3.0)
+GRIP_CLOSED, GRIP_OPEN = 0.9, 0.1  # trigger at or above: a grasp ("close"); at or below: "open"
+WIDTH_STEP = 0.003  # metres: a trigger in between sends a new width when it moves this much
+# XR (x right, y up, z back) to the robot's base frame (x forward, y left, z up)
+XR_TO_BASE = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class VRMessage:
+    """One checked message from the headset page."""
+
+    active: bool = False
+    tracked: bool = False
+    head: tuple[float, float] | None = None  # yaw, pitch in degrees
+    hand: tuple[float, float, float] | None = None  # XR metres
+    grip: bool = False
+    trigger: float = 0.0
+    mark: bool = False
+    done: bool = False
+    scale: float | None = None
+    seq: int | None = None
+
+
+def parse_vr_message(message: str | bytes | Mapping[str, object]) -> VRMessage:
+    """Check one message from the headset page, e.g. ``{"active": true, "tracked": true, "head": [30, -20],
+    "hand": [0.1, 1.2, -0.3], "grip": true, "trigger": 0.0}``; missing keys take their defaults.
+
+    Raises:
+        TeleopMessageError: not a JSON object, an unknown key, or a value of the wrong type or out of
+            range; the message says which.
+    """
+    if isinstance(message, (str, bytes)):
+        try:
+            data = json.loads(message)
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise TeleopMessageError(f"VR message is not JSON ({e})") from None
+    else:
+        data = message
+    if not isinstance(data, Mapping):
+        raise TeleopMessageError(f"a VR message must be a JSON object; got {type(data).__name__}")
+    unknown = sorted(set(data) - set(VR_KEYS))
+    if unknown:
+        raise TeleopMessageError(f"unknown key(s) {', '.join(unknown)} in the VR message; use {VR_KEYS}")
+
+    def flag(key: str) -> bool:
+        v = data.get(key, False)
+        if not isinstance(v, bool):
+            raise TeleopMessageError(f"{key} must be true or false; got {v!r}")
+        return v
+
+    def number(v: object, what: str, lo: float, hi: float) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise TeleopMessageError(f"{what} must be a finite number; got {v!r}")
+        if not lo <= v <= hi:
+            raise TeleopMessageError(f"{what} = {v:g} is outside [{lo:g}, {hi:g}]")
+        return float(v)
+
+    def vector(key: str, n: int, limits: list[tuple[float, float]], unit: str) -> tuple[float, ...] | None:
+        v = data.get(key)
+        if v is None:
+            return None
+        if not isinstance(v, list) or len(v) != n:
+            raise TeleopMessageError(f"{key} must be a list of {n} numbers ({unit}) or null; got {v!r}")
+        return tuple(number(x, f"{key}[{i}] ({unit})", *limits[i]) for i, x in enumerate(v))
+
+    head = vector("head", 2, [(-180.0, 180.0), (-90.0, 90.0)], "yaw and pitch, degrees")
+    hand = vector("hand", 3, [(-HAND_RANGE_M, HAND_RANGE_M)] * 3, "metres")
+    scale = data.get("scale")
+    seq = data.get("seq")
+    if seq is not None and (isinstance(seq, bool) or not isinstance(seq, int) or seq < 0):
+        raise TeleopMessageError(f"seq must be a non-negative integer; got {seq!r}")
+    return VRMessage(
+        active=flag("active"),
+        tracked=flag("tracked"),
+        head=head,  # type: ignore[arg-type]
+        hand=hand,  # type: ignore[arg-type]
+        grip=flag("grip"),
+        trigger=number(data.get("trigger", 0.0), "trigger", 0.0, 1.0),
+        mark=flag("mark"),
+        done=flag("done"),
+        scale=None if scale is None else number(scale, "scale", *SCALE_RANGE),
+        seq=seq,
+    )
+
+
+@dataclass
+class VRTeleoperator:
+    """The headset and right controller: ``feed`` it each message, the driver asks ``command``.
+
+    Args:
+        scale: the hand moves ``scale`` times the controller's displacement (a message may change it).
+        timeout_s: with no message for this long the hand holds (a lost connection).
+    """
+
+    scale: float = 1.0
+    timeout_s: float = 0.3
+    clock: Callable[[], float] = time.monotonic
+    name: str = "vr"
+    last_fed: float = field(default=-math.inf, init=False)  # clock() of the last message
+    last_seq: int | None = field(default=None, init=False)
+    _last: VRMessage = field(default_factory=VRMessage, init=False)
+    _anchor: tuple[np.ndarray, np.ndarray, float] | None = field(default=None, init=False)
+    _pending_mark: bool = field(default=False, init=False)
+    _pending_done: bool = field(default=False, init=False)
+    _grip_sent: GripperCommand = field(default=None, init=False)
+
+    def feed(self, message: str | bytes | Mapping[str, object]) -> VRMessage:
+        """Check and take one message (raises ``TeleopMessageError``; the previous one stays)."""
+        msg = parse_vr_message(message)
+        self._last, self.last_fed, self.last_seq = msg, self.clock(), msg.seq
+        if msg.scale is not None:
+            self.scale = msg.scale
+        self._pending_mark |= msg.mark
+        self._pending_done |= msg.done
+        return msg
+
+    @property
+    def active(self) -> bool:
+        """A person is in VR and their messages are coming."""
+        return self._last.active and self.clock() - self.last_fed <= self.timeout_s
+
+    def command(self, state: TeleopState) -> TeleopCommand:
+        mark, done = self._pending_mark, self._pending_done
+        self._pending_mark = self._pending_done = False
+        m = self._last
+        if not (self.active and m.tracked):
+            self._anchor = None  # the clutch lets go: a new squeeze anchors again
+            self._grip_sent = None
+            return replace(STILL, mark=mark, done=done)
+        if self._grip_sent is None:  # entering VR changes nothing: the trigger acts once it moves
+            self._grip_sent = self._trigger_command(m.trigger)
+        head = None if m.head is None else (math.radians(m.head[0]), math.radians(m.head[1]))
+        position = None
+        if m.grip and m.hand is not None:
+            hand = np.asarray(m.hand, float)
+            if self._anchor is None:
+                self._anchor = (hand, state.command_pose.p.copy(), state.base[2])
+            hand0, cmd0, yaw0 = self._anchor
+            moved = rot_z(yaw0) @ (XR_TO_BASE @ (hand - hand0)) * self.scale
+            position = tuple(float(v) for v in cmd0 + moved)
+        else:
+            self._anchor = None
+        return TeleopCommand(
+            gripper=self._gripper(m.trigger),
+            mark=mark,
+            done=done,
+            position=position,
+            head=head,  # type: ignore[arg-type]
+        )
+
+    @staticmethod
+    def _trigger_command(trigger: float) -> GripperCommand:
+        if trigger >= GRIP_CLOSED:
+            return "close"
+        if trigger <= GRIP_OPEN:
+            return "open"
+        return round((1.0 - trigger) * GRIPPER_MAX_WIDTH, 4)
+
+    def _gripper(self, trigger: float) -> GripperCommand:
+        """The trigger as a gripper command, only when it changed: a grasp, open, or a width between."""
+        want = self._trigger_command(trigger)
+        last = self._grip_sent
+        if isinstance(want, float) and isinstance(last, float) and abs(want - last) < WIDTH_STEP:
+            return None
+        if want == last:
+            return None
+        self._grip_sent = want
+        return want
+
+
+@dataclass
+class WithVR:
+    """A person's devices while teaching from the page: the headset while they are in VR, else the other
+    (the browser joystick); the marks and the end of either count."""
+
+    vr: VRTeleoperator
+    other: Teleoperator
+    name: str = "browser"
+
+    def command(self, state: TeleopState) -> TeleopCommand:
+        a, b = self.vr.command(state), self.other.command(state)
+        main = a if self.vr.active else b
+        grip = main.gripper if main.gripper is not None else (b.gripper if self.vr.active else a.gripper)
+        return replace(main, gripper=grip, mark=a.mark or b.mark, done=a.done or b.done)
