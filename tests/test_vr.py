@@ -48,6 +48,7 @@ def _msg(**kw: object) -> dict:
         ('{"fly": true}', "unknown key(s) fly"),
         ('{"hand": [0, NaN, 0]}', "finite"),
         ('{"scale": 50}', "scale = 50 is outside"),
+        ('{"hand_q": [0, 0, 0, 0.5]}', "must be a unit quaternion"),
         ("{", "not JSON"),
     ],
 )
@@ -80,9 +81,31 @@ def test_the_hand_follows_the_controller_only_while_the_grip_is_held_in_the_robo
     assert vr.command(_state(p=(0.6, -0.05, 0.82))).position == pytest.approx((0.6, -0.05, 0.82))
 
 
+def test_the_hand_turns_as_the_controller_turns_since_the_squeeze_in_the_robots_frame():
+    from llmhrc.core.geometry import axis_angle, rot_z, rotation_angle
+
+    q0 = [0.0, 0.0, 0.0, 1.0]
+    yaw30 = [0.0, math.sin(math.radians(15)), 0.0, math.cos(math.radians(15))]  # 30 degrees about XR up
+    for base_yaw in (0.0, 1.0):
+        vr = VRTeleoperator(clock=Clock())
+        vr.feed(_msg(grip=True, hand_q=q0))
+        assert np.allclose(np.reshape(vr.command(_state(yaw=base_yaw)).rotation, (3, 3)), HOME.rotation)
+        vr.feed(_msg(grip=True, hand_q=yaw30))
+        got = np.reshape(vr.command(_state(yaw=base_yaw)).rotation, (3, 3))
+        # a turn about the vertical is the same turn about the world's vertical, whatever the heading
+        assert rotation_angle(got, rot_z(math.radians(30)) @ HOME.rotation) < 1e-9
+    # tilting the controller forward (about XR x, to the right) turns the hand about the robot's -y
+    vr = VRTeleoperator(clock=Clock())
+    vr.feed(_msg(grip=True, hand_q=q0))
+    vr.command(_state())
+    vr.feed(_msg(grip=True, hand_q=[math.sin(math.radians(-10)), 0.0, 0.0, math.cos(math.radians(-10))]))
+    got = np.reshape(vr.command(_state()).rotation, (3, 3))
+    assert rotation_angle(got, axis_angle([0.0, -1.0, 0.0], math.radians(-20)) @ HOME.rotation) < 1e-9
+
+
 def test_the_hand_holds_when_vr_is_left_tracking_is_lost_or_messages_stop():
     clock = Clock()
-    vr = VRTeleoperator(clock=clock, timeout_s=0.3)
+    vr = VRTeleoperator(clock=clock, timeout_s=0.5)
     for cut in ({"active": False}, {"tracked": False}, {"hand": None}):
         vr.feed(_msg(grip=True))
         vr.command(_state())
@@ -92,8 +115,12 @@ def test_the_hand_holds_when_vr_is_left_tracking_is_lost_or_messages_stop():
     vr.feed(_msg(grip=True))
     vr.command(_state())
     vr.feed(_msg(grip=True, hand=[0.0, 1.2, -0.5]))
-    clock.t = 0.5  # silence: the websocket is gone
+    clock.t = 0.6  # silence: the websocket is slow or gone
     assert vr.command(_state()).position is None and not vr.active
+    # messages come again, the grip still held and the trigger pulled meanwhile: the same squeeze goes on
+    vr.feed(_msg(grip=True, hand=[0.0, 1.2, -0.5], trigger=1.0))
+    cmd = vr.command(_state())
+    assert cmd.gripper == "close" and cmd.position == pytest.approx((0.7, 0.0, 0.8))
 
 
 def test_the_head_follows_the_headset_and_the_trigger_sets_the_gripper_once_it_moves():

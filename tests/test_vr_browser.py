@@ -8,6 +8,7 @@ from __future__ import annotations
 import io
 import math
 import os
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from llmhrc.teleop import TeleopState
 from test_ui_browser import (
     CHROMIUM,
     CHROMIUM_FLAGS,
@@ -80,6 +82,18 @@ def _settle(session, seconds: float = 1.0) -> None:
     deadline = time.monotonic() + 30
     while session.robot.time < t0 + seconds and time.monotonic() < deadline:
         time.sleep(0.05)
+
+
+def _head_at(session, pan: float, tilt: float) -> None:
+    """Wait until the robot's head has turned to ``pan``, ``tilt`` (degrees, within 1) and stopped."""
+    w = session.robot.world
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        if abs(math.degrees(w.joint("head_pan")) - pan) < 1 and abs(math.degrees(w.joint("head_tilt")) - tilt) < 1:
+            _settle(session, 0.3)
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the head did not turn to {pan}, {tilt}")
 
 
 def _eyes(page) -> list[list[float]]:
@@ -175,6 +189,7 @@ def test_a_person_in_vr_turns_the_head_moves_the_hand_with_the_clutch_and_closes
         _wait_until(page, "vr.lastFrame > 0", 15.0)  # the pair itself on the texture, not the head camera
 
         # the stereo pair reaches both eyes: each eye shows its own half of the pair
+        _head_at(session, 0.0, 0.0)  # entering VR turned the head to the headset's (ahead): now still
         r = page.request.get(f"{url}/api/stereo.jpg", headers={"Authorization": f"Bearer {TOKEN}"})
         pair = np.asarray(Image.open(io.BytesIO(r.body())).convert("RGB"))
         half = pair.shape[1] // 2
@@ -235,4 +250,122 @@ def test_a_person_in_vr_turns_the_head_moves_the_hand_with_the_clutch_and_closes
         assert np.linalg.norm(robot.commanded_pose().p - at_exit) < 0.005, "the hand kept going after leaving VR"
         assert robot.end_effector_pose().p[2] < p0[2] + 0.28  # it did not reach the controller's goal
         assert session.status().state == "teaching"  # the demonstration goes on, from the joystick
+    assert not tab.errors, tab.errors
+
+
+def _replay(page, session, demo: str, seed: int) -> None:
+    """A person's whole demonstration through the emulated controller: the scripted demonstrator says
+    where the hand should go; the controller is moved there (grip held), its trigger pulled to grasp,
+    A pressed at its marks and B at the end. The robot gets only what the page sends."""
+    from llmhrc.core.geometry import mat_to_quat, rot_z
+    from llmhrc.teleop import ScriptedDemonstrator
+    from llmhrc.teleop.driver import integrate, to_world
+    from llmhrc.teleop.vr import XR_TO_BASE
+
+    robot = session.robot
+    person = ScriptedDemonstrator(robot.world, demo, seed=seed)
+    c0 = np.array([0.2, 1.2, -0.3])
+    _controller(page, *c0)
+    page.evaluate("xrdev.controllers.right.quaternion.set(0, 0, 0, 1)")
+    _frames(page, 3)
+    target = robot.commanded_pose()  # the squeeze anchors here
+    _button(page, "squeeze", 1.0)
+    _frames(page, 3)
+    p0, r0 = target.p.copy(), target.rotation.copy()
+    axes = rot_z(robot.base_pose()[2]) @ XR_TO_BASE  # XR -> the world, at the squeeze
+    t_prev = robot.time
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline:
+        state = TeleopState(robot.time, robot.end_effector_pose(), target, robot.gripper_width(), robot.base_pose())
+        cmd = person.command(state)
+        dt = float(np.clip(state.time - t_prev, 0.02, 0.12))
+        t_prev = state.time
+        if cmd.gripper is not None or cmd.mark or cmd.done:  # the person waits until the hand is there
+            until = time.monotonic() + 5
+            while np.linalg.norm(robot.commanded_pose().p - target.p) > 0.003 and time.monotonic() < until:
+                time.sleep(0.02)
+        if cmd.gripper is not None:  # then pulls the trigger, or lets go, and sees the gripper go
+            closing = cmd.gripper in ("close", "close_low")
+            _button(page, "trigger", 1.0 if closing else 0.0)
+            until = time.monotonic() + 5
+            while (robot.gripper_target() > 0.01) == closing and time.monotonic() < until:
+                time.sleep(0.02)
+        if cmd.mark or cmd.done:
+            button = "a-button" if cmd.mark else "b-button"
+            _button(page, button, 1.0)
+            _frames(page, 3)
+            _button(page, button, 0.0)
+            if cmd.done:
+                _button(page, "squeeze", 0.0)
+                return
+        lin, ang = to_world(cmd, state.base[2])
+        target = integrate(target, lin, ang, dt)
+        xr_p = c0 + axes.T @ (target.p - p0)
+        w, x, y, z = mat_to_quat(axes.T @ (target.rotation @ r0.T) @ axes)
+        page.evaluate(
+            f"(() => {{ const c = xrdev.controllers.right; c.position.set({xr_p[0]}, {xr_p[1]}, {xr_p[2]}); "
+            f"c.quaternion.set({x}, {y}, {z}, {w}); }})()"
+        )
+        time.sleep(0.02)
+    raise AssertionError(f"the {demo} demonstration did not end within 240 s")
+
+
+@pytest.mark.skipif(
+    not os.environ.get("LLMHRC_VR_E2E"),
+    reason="the whole VR demonstration and roast_apple (~2 min; the apple slips on shared cores): LLMHRC_VR_E2E=1",
+)
+def test_an_oven_opening_taught_through_the_vr_controller_is_saved_and_roast_apple_succeeds_with_it(tab, tmp_path):
+    page = tab.page
+    page.add_init_script(path=str(IWER))
+    page.add_init_script(script=DEVICE)
+    state = page.locator("#state")
+    with _serve("roast_apple", tmp_path / "served") as (url, session):
+        page.goto(f"{url}/?token={TOKEN}")
+        expect(page.locator("#conn")).to_have_text("live")
+        page.fill("#chat-input", "roast the apple")
+        page.press("#chat-input", "Enter")
+        expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
+        page.click("#btn-approve")
+        expect(state).to_have_attribute("data-state", "needs_help", timeout=RUN_TIMEOUT_MS)
+        expect(page.locator("#help-text")).to_contain_text("open")
+        page.click("#help-bar [data-option=teach]")
+        expect(state).to_have_attribute("data-state", "teaching", timeout=20_000)
+        expect(page.locator("#btn-vr")).to_be_enabled(timeout=10_000)
+        page.click("#btn-vr")
+        _wait_until(page, "vr.session !== null && vr.images > 0", 30.0)
+
+        _replay(page, session, "open_oven", seed=0)
+        expect(state).to_have_attribute("data-state", re.compile("^(teach_review|needs_help)$"), timeout=RUN_TIMEOUT_MS)
+        chat = page.locator("#chat-log .msg").all_inner_texts()[-3:]
+        assert state.get_attribute("data-state") == "teach_review", f"the demonstration was not taken: {chat}"
+        expect(page.locator("#teach-segments")).to_contain_text("dmp_publish(open_oven_handle)")
+        _button(page, "a-button", 1.0)  # A in review: save
+        _frames(page, 3)
+        _button(page, "a-button", 0.0)
+        page.evaluate("vr.session.end()")
+        expect(page.locator(".msg-teach").last).to_contain_text("open_oven_handle", timeout=RUN_TIMEOUT_MS)
+        assert any(s.name.startswith("open_oven_handle") for s in session.taught_skills())
+
+        # the rest of the task; a step the basic library cannot do either is shown by the scripted person
+        for _ in range(3):
+            expect(state).to_have_attribute(
+                "data-state", re.compile("^(done|needs_help|failed)$"), timeout=RUN_TIMEOUT_MS
+            )
+            if state.get_attribute("data-state") != "needs_help":
+                break
+            asked = page.locator("#help-text").inner_text()
+            page.select_option("#teach-demonstrator", "scripted")
+            page.click("#help-bar [data-option=teach]")
+            expect(state).not_to_have_attribute("data-state", "needs_help", timeout=20_000)
+            expect(state).to_have_attribute(
+                "data-state", re.compile("^(teach_review|needs_help)$"), timeout=RUN_TIMEOUT_MS
+            )
+            chat = page.locator("#chat-log .msg").all_inner_texts()[-4:]
+            assert state.get_attribute("data-state") == "teach_review", f"asked: {asked}; then: {chat}"
+            page.click("#btn-teach-save")
+            expect(state).not_to_have_attribute("data-state", "teach_review", timeout=RUN_TIMEOUT_MS)
+        expect(state).to_have_attribute("data-state", "done")
+        expect(page.locator(".msg-ok").last).to_contain_text("Success")
+        assert session.status().success
+        expect(page.locator("#plan-tree")).to_contain_text("dmp_publish(open_oven_handle")
     assert not tab.errors, tab.errors

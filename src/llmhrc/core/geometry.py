@@ -57,6 +57,19 @@ def axis_angle(axis: ArrayLike, angle: float) -> Vec:
     return np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
 
 
+def rotvec(r: ArrayLike) -> Vec:
+    """Rotation vector (axis · angle) of a rotation matrix."""
+    r = np.asarray(r, dtype=float)
+    ang = float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
+    if ang < 1e-9:
+        return np.zeros(3)
+    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if ang > np.pi - 1e-6:
+        _, u = np.linalg.eigh(r + r.T)
+        return u[:, -1] * ang
+    return v / (2.0 * np.sin(ang)) * ang
+
+
 def rotation_angle(a: ArrayLike, b: ArrayLike) -> float:
     """Angle in radians of the rotation taking matrix ``a`` to matrix ``b``."""
     r = np.asarray(a).T @ np.asarray(b)

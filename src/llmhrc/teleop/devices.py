@@ -61,6 +61,7 @@ class TeleopCommand:
     mark: bool = False  # a segment boundary of the demonstration
     done: bool = False  # the demonstration is finished
     position: Vec3 | None = None  # a world-frame hand position to go to (VR's clutch), instead of ``linear``
+    rotation: tuple[float, ...] | None = None  # and a world-frame hand rotation (3x3, row-major), not ``angular``
     head: tuple[float, float] | None = None  # the head's pan and tilt (radians) to turn to, or None
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from llmhrc.core import Pose
-from llmhrc.core.geometry import axis_angle, rot_z
+from llmhrc.core.geometry import axis_angle, rot_z, rotvec
 from llmhrc.core.plan import GRIPPER_MAX_WIDTH
 from llmhrc.robot.abilities import PointsHead, Servoing
 from llmhrc.teleop.devices import MAX_ANGULAR, MAX_LINEAR, TeleopCommand, Teleoperator, TeleopState
@@ -127,6 +127,9 @@ def drive(
         t_prev = state.time
         if cmd.position is not None:  # towards the position, no faster than MAX_LINEAR
             lin = _clip((np.asarray(cmd.position, float) - cmd_pose.p) / elapsed, MAX_LINEAR)
+        if cmd.rotation is not None:  # and the rotation, no faster than MAX_ANGULAR
+            target = np.asarray(cmd.rotation, float).reshape(3, 3)
+            ang = _clip(rotvec(target @ cmd_pose.rotation.T) / elapsed, MAX_ANGULAR)
         cmd_pose = integrate(cmd_pose, lin, ang, elapsed)
         step = robot.servo(cmd_pose, dt)
         if not step.converged or step.limited:

@@ -26,7 +26,7 @@ import numpy as np
 
 from llmhrc.core import Pose
 from llmhrc.core.catalog import APPLIANCES
-from llmhrc.core.geometry import axis_angle, rotation_angle
+from llmhrc.core.geometry import axis_angle, rotation_angle, rotvec
 from llmhrc.robot.sim import hsr_model
 from llmhrc.robot.sim.world import World
 from llmhrc.robot.targets import hand_rotation
@@ -37,18 +37,6 @@ OVEN_OPEN_DEG = 84.0  # how far the person pulls the oven door (the table stops 
 CABINET_OPEN_DEG = 88.0
 CLOSE_GRASP_TILT_DEG = 25.0  # the hand's pitch below the open oven door's when taking its handle
 CLOSE_GRASP_WIDTH = 0.07  # the fingers opened this far (not fully) to reach under the open door
-
-
-def rotvec(r: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis · angle) of a rotation matrix."""
-    ang = float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
-    if ang < 1e-9:
-        return np.zeros(3)
-    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if ang > np.pi - 1e-6:
-        _, u = np.linalg.eigh(r + r.T)
-        return u[:, -1] * ang
-    return v / (2.0 * np.sin(ang)) * ang
 
 
 class _Step:

@@ -7,13 +7,16 @@ The page sends one JSON message per XR frame (``parse_vr_message`` checks it):
 * ``tracked``: the headset is tracked (else everything holds);
 * ``hand``: the right controller's grip position in metres, XR axes (x right, y up, -z forward), or
   null while the controller is not tracked (the hand holds);
+* ``hand_q``: its orientation, a unit quaternion (x, y, z, w) in the same axes, or null;
 * ``grip``: the squeeze button, the clutch: while it is held, the hand follows the controller's
-  displacement since the squeeze, times ``scale``, in the robot's base frame (forward is forward);
+  displacement since the squeeze, times ``scale``, and its rotation since the squeeze, in the
+  robot's base frame (forward is forward);
 * ``trigger`` (0 to 1): the gripper, open to closed; ``mark`` and ``done``: the A and B buttons.
 
 Dead-man rules: the hand holds when the grip is released, when the page leaves VR (``active`` false)
-or loses tracking (``tracked`` false), and when no message has come for ``timeout_s`` (a lost
-websocket). The head holds where it was.
+or loses tracking (``tracked`` false), and when no message has come for ``timeout_s`` (a slow or
+lost websocket: when messages come again with the grip still held, the hand goes on from the same
+squeeze). The head holds where it was.
 """
 
 from __future__ import annotations
@@ -26,11 +29,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from llmhrc.core.geometry import rot_z
+from llmhrc.core.geometry import quat_to_mat, rot_z
 from llmhrc.core.plan import GRIPPER_MAX_WIDTH
 from llmhrc.teleop.devices import STILL, GripperCommand, TeleopCommand, Teleoperator, TeleopMessageError, TeleopState
 
-VR_KEYS = ("active", "tracked", "head", "hand", "grip", "trigger", "mark", "done", "scale", "seq")
+VR_KEYS = ("active", "tracked", "head", "hand", "hand_q", "grip", "trigger", "mark", "done", "scale", "seq")
 HAND_RANGE_M = 5.0  # a controller further than this from the reference space's origin is an error
 SCALE_RANGE = (0.1, 3.0)
 GRIP_CLOSED, GRIP_OPEN = 0.9, 0.1  # trigger at or above: a grasp ("close"); at or below: "open"
@@ -47,6 +50,7 @@ class VRMessage:
     tracked: bool = False
     head: tuple[float, float] | None = None  # yaw, pitch in degrees
     hand: tuple[float, float, float] | None = None  # XR metres
+    hand_q: tuple[float, float, float, float] | None = None  # XR orientation (x, y, z, w)
     grip: bool = False
     trigger: float = 0.0
     mark: bool = False
@@ -99,6 +103,9 @@ def parse_vr_message(message: str | bytes | Mapping[str, object]) -> VRMessage:
 
     head = vector("head", 2, [(-180.0, 180.0), (-90.0, 90.0)], "yaw and pitch, degrees")
     hand = vector("hand", 3, [(-HAND_RANGE_M, HAND_RANGE_M)] * 3, "metres")
+    hand_q = vector("hand_q", 4, [(-1.0, 1.0)] * 4, "a unit quaternion x, y, z, w")
+    if hand_q is not None and abs(math.hypot(*hand_q) - 1.0) > 0.05:
+        raise TeleopMessageError(f"hand_q must be a unit quaternion; its norm is {math.hypot(*hand_q):.3f}")
     scale = data.get("scale")
     seq = data.get("seq")
     if seq is not None and (isinstance(seq, bool) or not isinstance(seq, int) or seq < 0):
@@ -108,6 +115,7 @@ def parse_vr_message(message: str | bytes | Mapping[str, object]) -> VRMessage:
         tracked=flag("tracked"),
         head=head,  # type: ignore[arg-type]
         hand=hand,  # type: ignore[arg-type]
+        hand_q=hand_q,  # type: ignore[arg-type]
         grip=flag("grip"),
         trigger=number(data.get("trigger", 0.0), "trigger", 0.0, 1.0),
         mark=flag("mark"),
@@ -115,6 +123,22 @@ def parse_vr_message(message: str | bytes | Mapping[str, object]) -> VRMessage:
         scale=None if scale is None else number(scale, "scale", *SCALE_RANGE),
         seq=seq,
     )
+
+
+@dataclass(frozen=True)
+class _Anchor:
+    """Where the controller and the hand's command were at the squeeze."""
+
+    hand: np.ndarray  # XR position
+    turn: np.ndarray | None  # XR rotation
+    cmd_p: np.ndarray
+    cmd_r: np.ndarray
+    yaw: np.ndarray  # the base's heading then, as a rotation about z
+
+
+def _xr_rotation(q: tuple[float, float, float, float]) -> np.ndarray:
+    x, y, z, w = q
+    return quat_to_mat((w, x, y, z))
 
 
 @dataclass
@@ -127,13 +151,13 @@ class VRTeleoperator:
     """
 
     scale: float = 1.0
-    timeout_s: float = 0.3
+    timeout_s: float = 0.5
     clock: Callable[[], float] = time.monotonic
     name: str = "vr"
     last_fed: float = field(default=-math.inf, init=False)  # clock() of the last message
     last_seq: int | None = field(default=None, init=False)
     _last: VRMessage = field(default_factory=VRMessage, init=False)
-    _anchor: tuple[np.ndarray, np.ndarray, float] | None = field(default=None, init=False)
+    _anchor: _Anchor | None = field(default=None, init=False)
     _pending_mark: bool = field(default=False, init=False)
     _pending_done: bool = field(default=False, init=False)
     _grip_sent: GripperCommand = field(default=None, init=False)
@@ -157,28 +181,37 @@ class VRTeleoperator:
         mark, done = self._pending_mark, self._pending_done
         self._pending_mark = self._pending_done = False
         m = self._last
-        if not (self.active and m.tracked):
+        if not m.active:
+            self._grip_sent = None  # out of VR: entering again takes the trigger as it is then
+        if not (m.active and m.tracked):
             self._anchor = None  # the clutch lets go: a new squeeze anchors again
-            self._grip_sent = None
+            return replace(STILL, mark=mark, done=done)
+        if not self.active:  # silence: hold; the squeeze still held goes on from its anchor
             return replace(STILL, mark=mark, done=done)
         if self._grip_sent is None:  # entering VR changes nothing: the trigger acts once it moves
             self._grip_sent = self._trigger_command(m.trigger)
         head = None if m.head is None else (math.radians(m.head[0]), math.radians(m.head[1]))
-        position = None
+        position = rotation = None
         if m.grip and m.hand is not None:
             hand = np.asarray(m.hand, float)
-            if self._anchor is None:
-                self._anchor = (hand, state.command_pose.p.copy(), state.base[2])
-            hand0, cmd0, yaw0 = self._anchor
-            moved = rot_z(yaw0) @ (XR_TO_BASE @ (hand - hand0)) * self.scale
-            position = tuple(float(v) for v in cmd0 + moved)
+            turn = None if m.hand_q is None else _xr_rotation(m.hand_q)
+            a = self._anchor
+            if a is None or (a.turn is None) != (turn is None):
+                cmd = state.command_pose
+                a = self._anchor = _Anchor(hand, turn, cmd.p.copy(), cmd.rotation.copy(), rot_z(state.base[2]))
+            to_world = a.yaw @ XR_TO_BASE  # XR axes -> the base frame at the squeeze -> the world
+            position = tuple(float(v) for v in a.cmd_p + to_world @ (hand - a.hand) * self.scale)
+            if turn is not None and a.turn is not None:
+                relative = to_world @ (turn @ a.turn.T) @ to_world.T
+                rotation = tuple(float(v) for v in (relative @ a.cmd_r).reshape(-1))
         else:
             self._anchor = None
         return TeleopCommand(
             gripper=self._gripper(m.trigger),
             mark=mark,
             done=done,
-            position=position,
+            position=position,  # type: ignore[arg-type]
+            rotation=rotation,
             head=head,  # type: ignore[arg-type]
         )
 

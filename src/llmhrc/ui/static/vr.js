@@ -3,7 +3,7 @@
 // uses its `ui`, `api`, `toast` and `$`).
 //
 // Every XR frame sends {"type": "vr", ...} over the websocket (llmhrc.teleop.vr checks it): the
-// headset's yaw and pitch, the right controller's grip position, the squeeze (the clutch), the
+// headset's yaw and pitch, the right controller's grip pose, the squeeze (the clutch), the
 // trigger (the gripper) and the A / B buttons (mark a segment / finish; in review: save / discard).
 // The stereo pair comes from /api/stereo.jpg (left | right), drawn head-locked, each half to its eye.
 "use strict";
@@ -180,7 +180,9 @@ function vrFrame(time, frame) {
     const gp = frame.getPose(src.gripSpace, vr.refSpace);
     if (gp) {
       const p = gp.transform.position;
+      const q = gp.transform.orientation;
       hand = [p.x, p.y, p.z];
+      msg.hand_q = [q.x, q.y, q.z, q.w];
     }
     if (src.gamepad) {
       msg.trigger = Math.max(0, Math.min(1, src.gamepad.buttons[BUTTON.trigger]?.value || 0));
