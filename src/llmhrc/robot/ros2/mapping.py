@@ -80,7 +80,7 @@ class Ros2Mapping:
     reliable: bool = True
     ready_timeout_s: float = 20.0
     stale_s: float = 1.0
-    goal_timeout_s: float = 2.0
+    goal_timeout_s: float = 5.0  # a controller answers in milliseconds; a loaded machine can take seconds
     speed: float = 0.7
     domain_id: int | None = None
 
