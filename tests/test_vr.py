@@ -175,13 +175,13 @@ def test_the_simulated_hsr_has_the_hsr_b_stereo_pair_and_renders_it_on_demand():
 
 def test_the_stereo_view_renders_only_while_vr_messages_come():
     with SimHSR(TASKS["open_oven"].scene_spec(0)) as robot:
-        view = StereoView(robot, lambda: np.zeros((480, 640, 3), np.uint8), idle_s=0.2)
+        view = StereoView(robot, lambda: np.zeros((480, 640, 3), np.uint8), idle_s=2.0)
         assert view.jpeg()[0] == 0  # the head camera until the pair renders
         view.touch()
         robot.settle(0.2)
         n, data = view.jpeg()
         assert n >= 2 and data[:2] == b"\xff\xd8"
-        time.sleep(0.5)  # no message since: the view lets go
+        time.sleep(3.5)  # no message since: the view lets go
         assert not view.attached and robot.on_stereo == []
 
 

@@ -77,7 +77,7 @@ class Ros2Link:
         from rclpy.action import ActionClient
         from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.executors import MultiThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import CameraInfo, JointState
         from sensor_msgs.msg import Image as ImageMsg
@@ -116,10 +116,9 @@ class Ros2Link:
                 "base": ActionClient(n, FollowJointTrajectory, m.name(m.base_action), callback_group=group),
                 "gripper": ActionClient(n, GripperCommand, m.name(m.gripper_action), callback_group=group),
             }
-            # one thread: every callback here is short (no blocking), and rclpy's multi-threaded
-            # executor costs three times the CPU per message (60% of a core, against 20%, for joint states and
-            # odometry at 100 Hz)
-            self._executor = SingleThreadedExecutor(context=self.ctx)
+            # (a SingleThreadedExecutor costs a third of the CPU per message, but once crashed in rclpy
+            # with "list.remove(x): x not in list" while goals were sent at 25 Hz from another thread)
+            self._executor = MultiThreadedExecutor(num_threads=3, context=self.ctx)
             self._executor.add_node(n)
             self._thread = threading.Thread(target=self._spin, name="ros2-link", daemon=True)
             self._thread.start()
