@@ -60,3 +60,22 @@ def exported_skill(folder: Path, name: str) -> Path:
         seed.save(_skill(CartesianDMP(n_basis=15).fit_trajectory(demo), demo, name=name))
         (path,) = seed.export(folder / "export")
     return path
+
+
+@pytest.fixture
+def tab(tmp_path: Path):
+    """A fresh headless Chromium page with its own profile (the browser tests' set-up)."""
+    from test_ui_browser import CHROMIUM, CHROMIUM_FLAGS, Tab, sync_api
+
+    with sync_api.sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(tmp_path / "chromium-profile"),
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=CHROMIUM_FLAGS,
+            viewport={"width": 1440, "height": 960},
+        )
+        try:
+            yield Tab(context.pages[0] if context.pages else context.new_page())
+        finally:
+            context.close()

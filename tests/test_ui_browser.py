@@ -84,23 +84,6 @@ class Tab:
         page.on("console", lambda m: self.errors.append(f"console: {m.text}") if m.type == "error" else None)
 
 
-@pytest.fixture
-def tab(tmp_path: Path) -> Iterator[Tab]:
-    """A fresh headless Chromium page with its own profile."""
-    with sync_api.sync_playwright() as p:
-        context = p.chromium.launch_persistent_context(
-            str(tmp_path / "chromium-profile"),
-            executable_path=str(CHROMIUM),
-            headless=True,
-            args=CHROMIUM_FLAGS,
-            viewport={"width": 1440, "height": 960},
-        )
-        try:
-            yield Tab(context.pages[0] if context.pages else context.new_page())
-        finally:
-            context.close()
-
-
 def _wait_until(page: Any, expression: str, timeout_s: float = 30.0) -> None:
     """Poll a JavaScript expression until it is true (``wait_for_function`` would need the CSP's 'unsafe-eval')."""
     deadline = time.monotonic() + timeout_s

@@ -10,7 +10,6 @@ import math
 import os
 import re
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,16 +17,12 @@ import pytest
 
 from llmhrc.teleop import TeleopState
 from test_ui_browser import (
-    CHROMIUM,
-    CHROMIUM_FLAGS,
     PLAN_TIMEOUT_MS,
     RUN_TIMEOUT_MS,
     TOKEN,
-    Tab,
     _serve,
     _wait_until,
     expect,
-    sync_api,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,23 +38,6 @@ window.xrdev.installRuntime({ forceInstall: true });
 window.xrdev.controllers.right.position.set(0.2, 1.2, -0.3);
 """
 SCREENSHOT = ROOT / "docs" / "vr.png"
-
-
-@pytest.fixture
-def tab(tmp_path: Path) -> Iterator[Tab]:
-    """A fresh headless Chromium page (the supervisor's browser tests' set-up)."""
-    with sync_api.sync_playwright() as p:
-        context = p.chromium.launch_persistent_context(
-            str(tmp_path / "chromium-profile"),
-            executable_path=str(CHROMIUM),
-            headless=True,
-            args=CHROMIUM_FLAGS,
-            viewport={"width": 1440, "height": 960},
-        )
-        try:
-            yield Tab(context.pages[0] if context.pages else context.new_page())
-        finally:
-            context.close()
 
 
 def _frames(page, n: int) -> None:
