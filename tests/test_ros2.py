@@ -203,6 +203,57 @@ def test_bridge_killed_mid_motion_is_a_clear_failure_not_a_hang(bridge: Bridge) 
 
 
 @needs_ros
+def test_goals_from_many_threads_go_out_on_the_link_thread_and_a_failing_callback_does_not_end_it(
+    bridge: Bridge,
+) -> None:
+    robot, _world = _connect()
+    link = robot.link
+    m = link.mapping
+    client = link.actions["head"]
+    threads: set[str] = set()
+    # rclpy's ActionClient is not thread-safe: each request must go out on the link's executor thread
+    for name in ("send_goal_async", "_cancel_goal_async", "_get_result_async"):
+        real = getattr(client, name)
+        setattr(client, name, lambda *a, _r=real, **k: (threads.add(threading.current_thread().name), _r(*a, **k))[1])
+
+    def boom(_sample) -> None:
+        link.on_joints.remove(boom)
+        raise RuntimeError("a subscriber's bug")
+
+    try:
+        link.on_joints.append(boom)  # raises once on the link's thread
+        names = [m.joint("head_pan"), m.joint("head_tilt")]
+        errors: list[str] = []
+        answered = []
+
+        def worker() -> None:
+            for k in range(15):
+                try:
+                    q = link.joints().positions
+                    h = link.send("head", link.trajectory_goal(names, [(0.1, np.array([q[n] for n in names]))]))
+                    _fut, done = link.result_future(h)
+                    if k % 2:
+                        assert link.cancel([h], 3.0)
+                    answered.append(done.wait(5.0))
+                except Exception as e:
+                    errors.append(repr(e))
+
+        workers = [threading.Thread(target=worker) for _ in range(4)]
+        for w in workers:
+            w.start()
+        for w in workers:
+            w.join(60)
+        assert not errors and len(answered) == 60 and all(answered), errors[:3]
+        assert threads == {"ros2-link"}, f"goals were sent from {threads}"
+        assert boom not in link.on_joints and link._thread.is_alive()
+        before = link.joints().wall
+        time.sleep(0.3)
+        assert link.joints().wall > before  # still taking joint states after the failed callback
+    finally:
+        robot.close()
+
+
+@needs_ros
 def test_camera_frame_over_ros_is_posed_as_the_simulator_sees_it(bridge: Bridge) -> None:
     robot, world = _connect()
     try:

@@ -3,7 +3,7 @@ arrives, and the action servers it offers, as blocking calls with bounded waits.
 
 from __future__ import annotations
 
-import contextlib
+import logging
 import sys
 import threading
 import time
@@ -18,6 +18,8 @@ from llmhrc.core import LlmhrcError
 from llmhrc.robot.ros2.convert import MessageError, image_array, set_stamp, stamp_seconds
 from llmhrc.robot.ros2.dds import SWITCH_INTERVAL_S, prepare_environment, ros_available
 from llmhrc.robot.ros2.mapping import Ros2Mapping
+
+log = logging.getLogger(__name__)
 
 HISTORY = 400  # joint states kept (4 s at 100 Hz) to find the joints at an image's stamp
 
@@ -77,7 +79,7 @@ class Ros2Link:
         from rclpy.action import ActionClient
         from rclpy.callback_groups import ReentrantCallbackGroup
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import CameraInfo, JointState
         from sensor_msgs.msg import Image as ImageMsg
@@ -116,9 +118,9 @@ class Ros2Link:
                 "base": ActionClient(n, FollowJointTrajectory, m.name(m.base_action), callback_group=group),
                 "gripper": ActionClient(n, GripperCommand, m.name(m.gripper_action), callback_group=group),
             }
-            # (a SingleThreadedExecutor costs a third of the CPU per message, but once crashed in rclpy
-            # with "list.remove(x): x not in list" while goals were sent at 25 Hz from another thread)
-            self._executor = MultiThreadedExecutor(num_threads=3, context=self.ctx)
+            # one thread: a MultiThreadedExecutor took 70% of a core for 200 Hz of joint states, beside
+            # YOLO and the LLM on the same cores. Every request goes through `_on_executor`.
+            self._executor = SingleThreadedExecutor(context=self.ctx)
             self._executor.add_node(n)
             self._thread = threading.Thread(target=self._spin, name="ros2-link", daemon=True)
             self._thread.start()
@@ -129,8 +131,14 @@ class Ros2Link:
     # ------------------------------------------------------------------ lifecycle
 
     def _spin(self) -> None:
-        with contextlib.suppress(Exception):  # the context was shut down under it
-            self._executor.spin()
+        ex = self._executor
+        while self.ctx.ok() and not ex._is_shutdown:
+            try:
+                ex.spin_once(timeout_sec=0.1)
+            except Exception:  # one failed callback must not end the link: every later goal would time out
+                if not self.ctx.ok() or ex._is_shutdown:
+                    return  # shut down under it
+                log.exception("a ROS 2 callback failed; the link goes on")
 
     def close(self) -> None:
         try:
@@ -298,6 +306,48 @@ class Ros2Link:
         goal.command.max_effort = float(effort)
         return goal
 
+    def _on_executor(self, request: Callable[[], Any]) -> Any:
+        """Run ``request`` on the executor's thread and return what it returns.
+
+        rclpy's ActionClient is not thread-safe: ``send_goal_async`` registers its future in two steps,
+        and a response handled on the executor's thread between them fails inside rclpy
+        ("list.remove(x): x not in list"). On the one executor thread nothing runs in between.
+
+        Raises:
+            RobotLinkError: the executor did not get to it within ``goal_timeout_s`` (the link closed).
+        """
+        box: dict[str, Any] = {}
+        ran = threading.Event()
+
+        def run() -> None:
+            try:
+                box["value"] = request()
+            except Exception as e:  # handed to the caller's thread below
+                box["error"] = e
+            finally:
+                ran.set()
+
+        self._executor.create_task(run)
+        if not ran.wait(self.mapping.goal_timeout_s):
+            raise RobotLinkError(
+                f"the ROS 2 link's executor did not take a request within {self.mapping.goal_timeout_s:g} s "
+                "(was the link closed?)"
+            )
+        if "error" in box:
+            raise box["error"]
+        return box["value"]
+
+    def _request(self, call: Callable[[], Any]) -> tuple[Any, threading.Event]:
+        """``call()`` (an rclpy ``*_async``) on the executor's thread: its future, and an event set when it is done."""
+        done = threading.Event()
+
+        def request() -> Any:
+            fut = call()
+            fut.add_done_callback(lambda _f: done.set())
+            return fut
+
+        return self._on_executor(request), done
+
     def send(self, action: str, goal: Any) -> Any:
         """Send ``goal`` to the ``action`` server; the accepted goal handle.
 
@@ -308,11 +358,9 @@ class Ros2Link:
         name = client._action_name
         if not client.server_is_ready():
             raise RobotLinkError(f"the {action} controller's action server {name} is not there")
-        done = threading.Event()
-        fut = client.send_goal_async(goal)
-        fut.add_done_callback(lambda _f: done.set())
+        fut, done = self._request(lambda: client.send_goal_async(goal))
         if not done.wait(self.mapping.goal_timeout_s):
-            fut.cancel()
+            self._executor.create_task(fut.cancel)
             raise RobotLinkError(
                 f"the {action} controller ({name}) did not answer a goal within {self.mapping.goal_timeout_s:g} s"
             )
@@ -321,12 +369,9 @@ class Ros2Link:
             raise RobotLinkError(f"the {action} controller ({name}) rejected the goal")
         return handle
 
-    @staticmethod
-    def result_future(handle: Any) -> tuple[Any, threading.Event]:
-        done = threading.Event()
-        fut = handle.get_result_async()
-        fut.add_done_callback(lambda _f: done.set())
-        return fut, done
+    def result_future(self, handle: Any) -> tuple[Any, threading.Event]:
+        """The future of ``handle``'s result, and an event set when it comes."""
+        return self._request(handle.get_result_async)
 
     @staticmethod
     def outcome(fut: Any) -> GoalOutcome:
@@ -339,12 +384,7 @@ class Ros2Link:
 
     def cancel(self, handles: Sequence[Any], timeout: float | None = None) -> bool:
         """Cancel ``handles``; True once every server acknowledged within ``timeout``."""
-        waits = []
-        for h in handles:
-            done = threading.Event()
-            fut = h.cancel_goal_async()
-            fut.add_done_callback(lambda _f, d=done: d.set())
-            waits.append(done)
+        waits = [self._request(h.cancel_goal_async)[1] for h in handles]
         limit = time.monotonic() + (self.mapping.goal_timeout_s if timeout is None else timeout)
         return all(w.wait(max(0.0, limit - time.monotonic())) for w in waits)
 

@@ -283,7 +283,7 @@ class Ros2Robot(HsrMotions):
             except RobotLinkError as e:
                 self._hold_still()
                 return MotionResult.failed(Failure.TIMEOUT, self.link.alive() or str(e))
-            waits = {k: Ros2Link.result_future(h) for k, h in handles.items()}
+            waits = {k: self.link.result_future(h) for k, h in handles.items()}
             return None
 
         length, t0, waits = 0.0, 0.0, {}
@@ -429,7 +429,7 @@ class Ros2Robot(HsrMotions):
             self._hold_still()
             return
         self._q_cmd = q
-        waits = [Ros2Link.result_future(h)[1] for h in handles.values()]
+        waits = [self.link.result_future(h)[1] for h in handles.values()]
         wall_end = time.monotonic() + duration * 20.0 + self.mapping.stale_s
         while not all(w.is_set() for w in waits) and time.monotonic() < wall_end:
             if self.stop_event.is_set() or self.link.alive():
@@ -512,7 +512,7 @@ class Ros2Robot(HsrMotions):
         except RobotLinkError as e:
             self._hold_still()
             return MotionResult.failed(Failure.TIMEOUT, self.link.alive() or str(e))
-        fut, done = Ros2Link.result_future(handle)
+        fut, done = self.link.result_future(handle)
         wall_end = time.monotonic() + 10.0
         while not done.wait(POLL_S):
             why = self.link.alive() or ("the gripper did not finish in 10 s" if time.monotonic() > wall_end else "")
