@@ -285,11 +285,23 @@ def _in_two_processes(env: dict[str, str], task: str, command: str, library: Pat
         f'{LLMHRC} run --robot ros2 "{command}" --yes --json --library {library} --runs-dir {runs}; R=$?; '
         "kill $B; wait $B; exit $R"
     )
-    proc = subprocess.run(
-        [*_netns_prefix(), "bash", "-c", script], env=env, capture_output=True, text=True, timeout=540
+    # a session of its own: on a timeout the whole group goes (bash, the bridge, the run, its LLM server)
+    proc = subprocess.Popen(
+        [*_netns_prefix(), "bash", "-c", script],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
     )
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-    assert lines, f"no outcome (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    try:
+        stdout, stderr = proc.communicate(timeout=540)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=30)
+        pytest.fail(f"no outcome within 540 s:\n{stdout[-3000:]}\n{stderr[-3000:]}")
+    lines = [ln for ln in stdout.splitlines() if ln.startswith("{")]
+    assert lines, f"no outcome (rc {proc.returncode}):\n{stdout[-3000:]}\n{stderr[-3000:]}"
     return json.loads(lines[-1])
 
 
