@@ -5,7 +5,8 @@ Runs what `llmhrc eval --mode M --trials N --workers W` runs (goal mode by defau
 `llmhrc eval`): the paper's
 seven tasks × N seeds, plus Table II's basic-library trials (teaching, one embedded llama-server,
 YOLO perception), and writes the wall time, the rates of both tables and the per-trial times
-per task. The acceptance target is the paper's 161 trials (N = 23) in ≤ 25 min on 2 cores; with
+per task, the trials that took a second look and the perception misses. The acceptance target is
+the paper's 161 trials (N = 23) in ≤ 12 min on 2 cores with ≥ 97% success and no perception miss; with
 a smaller N the JSON also holds the full run's time extrapolated from the measured per-trial times.
 """
 
@@ -26,7 +27,8 @@ from llmhrc.evaluation.runner import EvalConfig, evaluate
 from llmhrc.evaluation.trials import TrialSettings
 from llmhrc.planner.defaults import DEFAULT_MODE
 
-TARGET_S = 25 * 60.0
+TARGET_S = 12 * 60.0  # issue 20: Table I (161 trials) in at most 12 minutes on 2 cores
+SUCCESS_TARGET = 0.97  # and at least 157 of its 161 trials succeed
 FULL_TRIALS = 23
 
 
@@ -107,6 +109,7 @@ def main() -> None:
     extrapolated = fixed_s + full_trial_s / max(args.workers, 1)
     if args.trials == FULL_TRIALS:
         extrapolated = result.wall_s
+    one = [r for r in recs if r.hrc == _task_needs_hrc(r.task)]  # Table I's trials
     doc = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
         "trials_per_task": args.trials,
@@ -119,6 +122,12 @@ def main() -> None:
         "extrapolated_wall_s_for_23_trials": round(extrapolated, 1),
         "target_s": TARGET_S,
         "meets_target": extrapolated <= TARGET_S,
+        "success_target": SUCCESS_TARGET,
+        "table_one_success": round(sum(r.success for r in one) / max(len(one), 1), 4),
+        "table_one_successes": f"{sum(r.success for r in one)} of {len(one)}",
+        "perception_misses": [f"{r.task} seed {r.seed}: {r.detail}" for r in recs if r.failure == "perception miss"],
+        "looked_again": [f"{r.task} seed {r.seed}: {r.looked_again}" for r in recs if r.looked_again],
+        "perceive_s_median": round(statistics.median(r.perceive_s for r in recs), 2) if recs else 0.0,
         "paper_total": {"n": PAPER_TABLE_I_TOTAL.trials, "success": PAPER_TABLE_I_TOTAL.success},
         "table_one": _rows(table_one(recs)),
         "table_two": _rows(table_two(recs)),
@@ -128,7 +137,8 @@ def main() -> None:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
-    print(json.dumps({k: doc[k] for k in ("trials", "wall_s", "extrapolated_wall_s_for_23_trials", "meets_target")}))
+    keys = ("trials", "wall_s", "extrapolated_wall_s_for_23_trials", "meets_target", "table_one_successes")
+    print(json.dumps({k: doc[k] for k in keys}))
 
 
 if __name__ == "__main__":

@@ -374,3 +374,25 @@ def test_a_small_cabinet_detection_too_sparse_to_fit_does_not_take_the_real_ones
         truth = true_scene(robot.world)
     assert [o.name for o in scene.objects if o.cls == "cabinet"] == ["cabinet"]
     assert np.linalg.norm(scene.get("cabinet").p - truth.get("cabinet").p) < 0.015
+
+
+def test_a_part_read_twice_or_as_another_part_is_one_part():
+    from llmhrc.perception.pipeline import Percept
+    from llmhrc.perception.tracking import _Track
+
+    def part(cls: str, score: float, xyz: tuple[float, float, float]) -> Percept:
+        p = np.array(xyz)
+        return Percept(cls, score, (0.0, 0.0, 10.0, 10.0), p, p, (0.03, 0.03, 0.03))
+
+    tracker = LabelTracker()
+    tracker.tracks = [
+        _Track("oven_knob1", "oven_knob", part("oven_knob", 0.9, (0.98, 1.05, 0.87)), seen=3),
+        _Track("oven_knob2", "oven_knob", part("oven_knob", 0.6, (0.99, 1.03, 0.86)), seen=1),
+        _Track("microwave_knob", "microwave_knob", part("microwave_knob", 0.9, (0.99, 0.16, 0.90)), seen=3),
+        _Track("oven_knob3", "oven_knob", part("oven_knob", 0.8, (0.99, 0.161, 0.90)), seen=2),  # the same knob
+        _Track("cup", "cup", part("cup", 0.9, (1.1, -0.3, 0.77)), seen=3),
+    ]
+    scene = {n: p.cls for n, p in tracker.relabel((0.15, 0.0, 0.0)).items()}
+    assert scene == {"oven_knob": "oven_knob", "microwave_knob": "microwave_knob", "cup": "cup"}
+    kept = tracker.relabel((0.15, 0.0, 0.0))["oven_knob"]
+    assert np.allclose(kept.position, (0.98, 1.05, 0.87))

@@ -173,6 +173,7 @@ class TrialRecord:
         goal: the goal in the planner's labels.
         missed: true objects the goal needs that the first scan did not see; phantoms: perceived
             objects with no true counterpart.
+        looked_again: why the first scan was followed by a second look, and what each view found.
         status: the executor's outcome (``done``, ``needs_help``, ``stopped``; empty if it did not run).
         failed_step: the step that failed (``subtask/call: text``).
         perceive_s, plan_s, execute_s, wall_s: wall-clock seconds of the first scan, of planning,
@@ -193,6 +194,7 @@ class TrialRecord:
     attempts: int = 0
     missed: str = ""
     phantoms: str = ""
+    looked_again: str = ""
     status: str = ""
     failed_step: str = ""
     removals: int = 0
@@ -431,6 +433,7 @@ def _run(spec: TrialSpec, rec: TrialRecord, connect: Connect | None) -> None:
     from llmhrc.planner.validate import PlanRejectedError
     from llmhrc.robot.abilities import settle
     from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.events import EventKind
     from llmhrc.runtime.executor import Executor
     from llmhrc.runtime.perceive import recall_hidden
     from llmhrc.runtime.setup import sim_task
@@ -446,9 +449,13 @@ def _run(spec: TrialSpec, rec: TrialRecord, connect: Connect | None) -> None:
     robot, world = (connect or sim_task)(spec.task, spec.seed, parse_goal(list(spec.start)))
     try:
         facts = world.facts()
+        executor = Executor(robot, perceiver, skills=skills)
+        looks: list[str] = []
+        executor.bus.subscribe(lambda ev: looks.append(ev.text()) if ev.kind is EventKind.LOOKED_AGAIN else None)
         t = time.perf_counter()
-        scene = recall_hidden(perceiver, perceiver.scene(robot), facts)
+        scene = recall_hidden(perceiver, executor.perceive(command), facts)
         rec.perceive_s = round(time.perf_counter() - t, 3)
+        rec.looked_again = " / ".join(looks)
         truth = world.known_scene()
         match = match_labels(scene, truth)
         known, to_world = relabel_truth(truth, match, scene)
@@ -496,7 +503,7 @@ def _run(spec: TrialSpec, rec: TrialRecord, connect: Connect | None) -> None:
 
         # execution and success
         t = time.perf_counter()
-        outcome = Executor(robot, perceiver, skills=skills).run(plan)
+        outcome = executor.run(plan)
         settle(robot, settings.settle_s)
         rec.execute_s = round(time.perf_counter() - t, 3)
         rec.sim_s = round(robot.time, 2)

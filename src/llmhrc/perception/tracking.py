@@ -34,6 +34,7 @@ TRACK_RADIUS = 0.10  # metres: a re-detection this close to a known object is th
 FAR_RANGE = 2.25
 MAX_FOUNDING_COST = 3.0  # a cut-off appliance view fitted worse than this founds no track
 SAME_APPLIANCE_MARGIN = 1.0  # see LabelTracker._explained_by (units of BodyFit.cost)
+SAME_PART_SPOT = 0.03  # metres: two parts this close are one part, read twice
 FOOTPRINT_SHARE = 0.3  # an appliance shape covering this share of another's: one of the two is wrong
 
 
@@ -66,6 +67,7 @@ class _Track:
     cls: str
     percept: Percept
     seen: int = 0
+    modelled: bool = False  # a part placed where its appliance's fitted model puts it
 
 
 @dataclass
@@ -101,9 +103,25 @@ class LabelTracker:
                 )
                 if mine:
                     mine[0].percept = part
+                    mine[0].modelled = True
                     self.tracks = [t for t in self.tracks if t not in mine[1:]]
                 else:
-                    self.tracks.append(_Track(part.cls, part.cls, part, 0))
+                    self.tracks.append(_Track(part.cls, part.cls, part, 0, modelled=True))
+
+    def drop_duplicate_parts(self) -> None:
+        """A kitchen has one handle and one knob of each appliance. Where no fitted model placed a part
+        (its appliance's pose was not pinned down), of several tracks of it the one seen in more frames
+        stays (then the surer); and a part where another part stands that is better supported (placed
+        by a model, seen more) is that one misread (the microwave's knob read as the oven's) and goes."""
+        parts = [t for t in self.tracks if kind_of(t.cls) in (Kind.HANDLE, Kind.KNOB)]
+        keep: list[_Track] = []
+        for t in sorted(parts, key=lambda t: (t.modelled, t.seen, t.percept.score), reverse=True):
+            if any(k.cls == t.cls for k in keep):
+                continue
+            if any(np.linalg.norm(k.percept.position - t.percept.position) < SAME_PART_SPOT for k in keep):
+                continue
+            keep.append(t)
+        self.tracks = [t for t in self.tracks if t not in parts or any(t is k for k in keep)]
 
     def drop_overlapping(self) -> None:
         """Two appliances cannot stand in one place: of two appliance tracks whose footprints
@@ -139,12 +157,14 @@ class LabelTracker:
         ]
 
     def relabel(self, base: tuple[float, float, float]) -> dict[str, Percept]:
-        """Algorithm 1 over everything tracked so far: call once after the first head scan.
-        Unfitted and overlapping appliances are resolved (``drop_unfitted``, ``drop_overlapping``)
-        and the appliances' parts placed from their fitted models (``place_parts``) first."""
+        """Algorithm 1 over everything tracked so far: call after the first head scan (and again after
+        a second look's views). Unfitted and overlapping appliances are resolved (``drop_unfitted``,
+        ``drop_overlapping``), the appliances' parts placed from their fitted models (``place_parts``)
+        and parts read twice dropped (``drop_duplicate_parts``) first."""
         self.drop_unfitted()
         self.drop_overlapping()
         self.place_parts()
+        self.drop_duplicate_parts()
         labelled = label_left_to_right(self.tracks, lambda t: t.cls, lambda t: t.percept.position, base)
         for label, t in labelled:
             t.label = label

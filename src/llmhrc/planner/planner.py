@@ -28,6 +28,7 @@ from llmhrc.planner.clauses import split_clauses
 from llmhrc.planner.code import PlanParseError, normalise_code, parse_code
 from llmhrc.planner.confirm import CONFIRM, confirmation, doubt, unknown_actions
 from llmhrc.planner.feasibility import Verdict, check
+from llmhrc.planner.needs import shortfalls
 from llmhrc.planner.plurals import complete_plurals
 from llmhrc.planner.prompt import EXAMPLE_CALLS, EXAMPLE_COMMAND, system_prompt
 from llmhrc.planner.schema import plan_from_json, plan_schema, plan_to_json
@@ -212,8 +213,8 @@ class Planner:
         ``understood`` skips the translation (a goal the person confirmed).
 
         Raises:
-            UnknownObjectError: the command names an object class the scene does not hold (not in goal mode:
-                there it is a ``no_object`` refusal).
+            UnknownObjectError: the command names an object class the scene does not hold, or needs more
+                of a class than it holds (not in goal mode: there it is a ``no_object`` or ``too_few`` refusal).
             CommandError: the command is empty, too long or not plain text.
             PlanRejectedError: the answer is invalid after the repair round (in goal mode, unless the
                 command asks for an action no skill does: then that is a ``no_skill`` refusal).
@@ -227,6 +228,12 @@ class Planner:
             raise UnknownObjectError(
                 missing[0], scene.names(), f"perception sees no {missing[0]}: rescan, or rephrase with these objects"
             )
+        short = [s for s in shortfalls(command, scene) if s.seen > 0]
+        if short:
+            if self.mode == "goal":
+                return Refusal("too_few", short[0].message(), command, capabilities(scene, self.learned))
+            cls = short[0].cls
+            raise UnknownObjectError(f"{cls}{short[0].seen + 1}", scene.names(), f"{short[0].message()}: rescan")
         resolved, question = resolve_references(command, scene)
         if question is not None:
             return question

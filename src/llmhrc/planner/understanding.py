@@ -49,6 +49,7 @@ PLANNER_REFUSALS: dict[str, str] = {
     "unreachable": "no plan of my skills reaches that goal here",
     "already_done": "that holds already",
     "not_meant": "you said that is not what you meant: say it again in other words",
+    "too_few": "I see fewer of them than the command needs",
 }
 
 
@@ -99,6 +100,8 @@ class Refusal:
             what = f"no skill of this robot does {self.about!r}"
         elif self.kind in ("unreachable", "already_done") and self.about:
             what = f"{what}: {self.about}"
+        elif self.kind == "too_few" and self.about:
+            what = self.about  # the shortfall in words: "I see one cup; the command needs two (...)"
         return what
 
     def message(self) -> str:

@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from llmhrc.core import Pose, Scene
+from llmhrc.core import MotionResult, Pose, Scene
 from llmhrc.core.camera import CameraFrame
 from llmhrc.robot.targets import Held
 
@@ -116,6 +116,19 @@ class PointsHead(Protocol):
     """Turns its head to a pan and tilt without waiting (a person's head in VR turns it)."""
 
     def point_head(self, pan: float, tilt: float) -> tuple[float, float]: ...
+
+
+@runtime_checkable
+class MovesViewpoint(Protocol):
+    """Moves its head camera to another viewpoint for a second look: a base pose and a lift height."""
+
+    def viewpoint(self) -> tuple[tuple[float, float, float], float]: ...  # (base x, y, yaw), lift (m)
+
+    def lift_range(self) -> tuple[float, float]: ...
+
+    def camera_from(self, base: tuple[float, float, float], lift: float) -> np.ndarray: ...  # (x, y, z) there
+
+    def move_viewpoint(self, base: tuple[float, float, float], lift: float) -> MotionResult: ...
 
 
 @runtime_checkable

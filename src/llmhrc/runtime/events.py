@@ -22,6 +22,7 @@ class EventKind(StrEnum):
 
     RUN_STARTED = "run_started"  # data: command
     PERCEIVED = "perceived"  # data: objects (name, class, position), seconds
+    LOOKED_AGAIN = "looked_again"  # data: reasons, views (how, base, lift, looked_at, found), seconds, why_none
     QUESTION = "question"  # data: question, choices
     UNDERSTOOD = "understood"  # data: text, words, goal (stages of predicates)
     REFUSED = "refused"  # data: refuse (kind), about, reason, alternatives, text
@@ -69,6 +70,14 @@ class Event:
             return "the goal holds" if d.get("success") else f"every step ran, but {d.get('reason', '')}"
         if k is EventKind.TAUGHT:
             return f"saved {', '.join(d.get('skills', ()))}; now: {', '.join(d.get('sequence', ()))}"
+        if k is EventKind.LOOKED_AGAIN:
+            views = "; ".join(
+                f"{v['how']}: failed, {v['failed']}"
+                if "failed" in v
+                else f"{v['how']}: found {', '.join(v['found']) or 'nothing new'}"
+                for v in d.get("views", ())
+            )
+            return f"looked again ({'; '.join(d.get('reasons', ()))}): {views or d.get('why_none', 'no view')}"
         if k is EventKind.QUESTION:
             return f"{d.get('question', '')} ({', '.join(d.get('choices', ()))})"
         for key in ("reason", "text", "description", "command"):

@@ -26,7 +26,8 @@ from llmhrc.robot.base import Robot
 from llmhrc.robot.targets import Held, in_container, local_xy
 from llmhrc.runtime.control import RunControl, StoppedError
 from llmhrc.runtime.events import EventBus, EventKind
-from llmhrc.runtime.perceive import Perceiver, RemembersPlacements
+from llmhrc.runtime.look_again import look_again
+from llmhrc.runtime.perceive import Perceiver, RemembersPlacements, ScanPerceiver
 from llmhrc.runtime.sequence import CallRecord, PlayableSkill, execute_call
 from llmhrc.skills.learned import DMP_PUBLISH
 
@@ -133,16 +134,25 @@ class Executor:
         self.max_removals = max_removals
         self.check_obstacles = check_obstacles
         self.scene: Scene | None = None
+        self._unmoved = False  # nothing moved since `scene` was perceived
         self._upcoming: list[str] = []
         self._reached: str | None = None  # the object the last plan call reached for
         self._carrying: tuple[str, float] | None = None  # (label, grasp height) of what the hand took
 
     # ------------------------------------------------------------------------------------------
 
-    def perceive(self) -> Scene:
-        """A fresh scene from perception (also emitted as ``perceived``)."""
+    def perceive(self, command: str | None = None) -> Scene:
+        """A fresh scene from perception (also emitted as ``perceived``). With the ``command`` it is
+        for (its first scan), a scan that leaves the scene short of what the command needs, or with
+        objects that may hide others, is followed by a second look (``looked_again``)."""
         scene = self.perceiver.scene(self.robot)
+        if command is not None and isinstance(self.perceiver, ScanPerceiver):
+            look = look_again(self.robot, self.perceiver, command)
+            if look is not None:
+                scene = self.perceiver.current
+                self.bus.emit(EventKind.LOOKED_AGAIN, **look.to_json())
         self.scene = scene
+        self._unmoved = True
         self.bus.emit(
             EventKind.PERCEIVED,
             detector=self.perceiver.name,
@@ -172,7 +182,8 @@ class Executor:
                     out.status, out.detail, out.failed_at = "held", why, (i, None)
                     return out
                 self.bus.emit(EventKind.SUBTASK_STARTED, subtask=i, description=st.description)
-                scene = self.perceive()
+                # the scene of a scan after which nothing moved is still the scene: scan once per sub-task
+                scene = self.scene if self.scene is not None and self._unmoved else self.perceive()
                 cleared = not self.check_obstacles
                 for j in range(first, len(st.calls)):
                     call = st.calls[j]
@@ -223,6 +234,7 @@ class Executor:
     # ------------------------------------------------------------------------------------------
 
     def _execute(self, call: MotionCall, scene: Scene) -> MotionResult:
+        self._unmoved = False
         try:
             where = self._place_pose(call, scene)
             if isinstance(where, MotionResult):
@@ -334,6 +346,7 @@ class Executor:
         )
         if not blocking:
             return False
+        self._unmoved = False
         if depth >= self.max_removals:
             raise _BlockedError(
                 Failure.COLLISION,

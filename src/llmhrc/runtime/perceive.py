@@ -32,9 +32,22 @@ SCAN_HEIGHT = 0.82
 
 @dataclass
 class ScanResult:
+    """A scan's labelled objects, its frames and their detections; ``tracker`` (labelled from ``base``)
+    takes more views of the same scan (``add_view``)."""
+
     labelled: dict[str, Percept]
     frames: list[CameraFrame]
     detections_per_frame: list[list[Percept]]
+    tracker: LabelTracker = field(default_factory=LabelTracker)
+    base: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def add_view(self, frame: CameraFrame, percepts: list[Percept]) -> None:
+        """Fuse one more view into the scan by the tracker's rules, and label everything again from the
+        scan's base pose (Algorithm 1)."""
+        self.tracker.update(percepts, self.base)
+        self.frames.append(frame)
+        self.detections_per_frame.append(percepts)
+        self.labelled = self.tracker.relabel(self.base)
 
     @property
     def scene(self) -> Scene:
@@ -85,6 +98,7 @@ class ScanPerceiver:
     offsets: tuple[float, ...] = SCAN_OFFSETS
     last: ScanResult | None = None
     known: dict[str, Percept] = field(default_factory=dict)
+    _before: dict[str, Percept] = field(default_factory=dict, repr=False)  # what was known before the last scan
 
     @property
     def name(self) -> str:
@@ -93,6 +107,7 @@ class ScanPerceiver:
     def reset(self) -> None:
         """Forget the labels: the next scan labels left to right afresh (a new command)."""
         self.known = {}
+        self._before = {}
         self.last = None
 
     def placed(self, label: str, position: tuple[float, float, float]) -> None:
@@ -110,8 +125,18 @@ class ScanPerceiver:
 
     def scene(self, robot: Robot) -> Scene:
         result = scan_scene(robot, self.detector, offsets=self.offsets)
+        self._before = dict(self.known)
+        self.refresh_from(result)
+        return to_scene(self.known)
+
+    def refresh_from(self, result: ScanResult) -> None:
+        """Take ``result`` (the last scan, with views added since) as this scan's."""
         self.last = result
-        self.known = merge_scan(self.known, result.labelled)
+        self.known = merge_scan(self._before, result.labelled)
+
+    @property
+    def current(self) -> Scene:
+        """What the perceiver holds now (after the last scan, and any second look)."""
         return to_scene(self.known)
 
 
@@ -166,7 +191,8 @@ def scan_scene(
     tracker = tracker or LabelTracker()
     needs_seg = detector.name == "segmentation"
     frames, per = [], []
-    x, y, yaw = robot.base_pose()
+    base = robot.base_pose()
+    x, y, yaw = base
     fwd, left = np.array([np.cos(yaw), np.sin(yaw)]), np.array([-np.sin(yaw), np.cos(yaw)])
     for off in offsets:
         p = np.array([x, y]) + fwd * SCAN_DISTANCE + left * off
@@ -176,8 +202,8 @@ def scan_scene(
         tracker.update(ps, robot.base_pose())
         frames.append(frame)
         per.append(ps)
-    labelled = tracker.relabel(robot.base_pose())
-    return ScanResult(labelled, frames, per)
+    labelled = tracker.relabel(base)
+    return ScanResult(labelled, frames, per, tracker, base)
 
 
 def annotate(result: ScanResult) -> np.ndarray:

@@ -616,7 +616,7 @@ class Session:
         self.state = State.PLANNING
         t0 = time.perf_counter()
         self._facts = self.world.facts()
-        scene = recall_hidden(self.perceiver, self._executor().perceive(), self._facts)
+        scene = recall_hidden(self.perceiver, self._executor().perceive(command), self._facts)
         self._last_scene = self._plan_scene = scene
         self._annotate_scan()
         try:

@@ -35,6 +35,7 @@ SERVO_POSTURE_SCALE = 0.02  # the arm's posture weight while teleoperated, relat
 FOLLOW_BASE_COST = 0.02
 FOLLOW_START_TOLERANCE = 0.05  # a trajectory must start this close to the hand, metres
 GRIPPER_EVENT_STEP = 0.01  # a commanded gripper width this far from the current command is a gripper event
+VIEW_STEP_MAX = 0.5  # metres the base may step sideways for a second look
 # an object grasped this far past the table's front edge and at most this high over the table is
 # taken, or set down, with the hand pitched down (``_reach_axis``); nothing standing on the table
 # itself is that far (kitchen.generate: at most 0.24 m), a plate's or a cavity's contents are
@@ -630,6 +631,40 @@ class HsrMotions:
         else:
             p = np.asarray(target, dtype=float)
         return self._point_head(p)
+
+    def viewpoint(self) -> tuple[tuple[float, float, float], float]:
+        """Where the head camera looks from: the base pose and the lift."""
+        q = self.q()
+        return (float(q[0]), float(q[1]), float(q[2])), float(q[3])
+
+    def lift_range(self) -> tuple[float, float]:
+        j = hsr_model.JOINTS["arm_lift"]
+        return float(j.lower), float(j.upper)
+
+    def camera_from(self, base: tuple[float, float, float], lift: float) -> np.ndarray:
+        """About where the head camera would be with the base at ``base`` and the lift at ``lift``: over
+        the pan axis, raised with the torso (half the lift)."""
+        x, y, yaw = base
+        z = self._camera_height() + 0.5 * (lift - float(self.q()[3]))
+        return np.array([x + 0.02 * np.cos(yaw), y + 0.02 * np.sin(yaw), z])
+
+    def move_viewpoint(self, base: tuple[float, float, float], lift: float) -> MotionResult:
+        """Drive the base to ``base`` and the lift to ``lift`` with the arm as it is (a look from there).
+
+        The base may step at most ``VIEW_STEP_MAX``, and not nearer the table than where it stands or the
+        standoff line.
+        """
+        q = self.q()
+        lo, hi = self.lift_range()
+        target = np.r_[np.asarray(base, float), np.clip(lift, lo, hi), q[4:]]
+        step = float(np.linalg.norm(target[:2] - q[:2]))
+        if step > VIEW_STEP_MAX + 1e-6 or target[0] > max(q[0], kitchen.STANDOFF_X) + 0.02:
+            return MotionResult.failed(
+                Failure.UNREACHABLE,
+                f"move_viewpoint: a {step:.2f} m step to x {target[0]:.2f} m "
+                f"(at most {VIEW_STEP_MAX} m, and not nearer the table than {kitchen.STANDOFF_X} m)",
+            )
+        return self._track([target])
 
     def point_head(self, pan: float, tilt: float) -> tuple[float, float]:
         """Start turning the head to ``pan``, ``tilt`` (radians; clipped to its limits) without waiting

@@ -202,6 +202,11 @@ function chatFor(ev) {
         say("info", `I see ${ev.objects.map((o) => o.name || o).join(", ") || "nothing"}.`);
       }
       break;
+    case "looked_again": {
+      const views = (ev.views || []).map((v) => (v.failed ? `${v.how} (failed)` : `${v.how}: ${v.found.length ? "found " + v.found.join(", ") : "nothing new"}`));
+      say("info", `I looked again (${(ev.reasons || []).join("; ")}): ${views.join("; ") || ev.why_none || "no view"}.`);
+      break;
+    }
     case "question":
       say("question", `${ev.question} (${(ev.choices || []).join(", ")})`);
       break;
