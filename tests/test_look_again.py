@@ -86,3 +86,21 @@ def test_a_scan_that_sees_what_the_command_needs_takes_no_second_look():
         assert robot.time == t  # nothing moved
     finally:
         robot.close()
+
+
+def test_a_sub_task_scan_takes_only_the_views_of_its_objects_and_keeps_the_rest():
+    from llmhrc.perception.detectors import make_detector
+    from llmhrc.runtime.perceive import SCAN_OFFSETS, ScanPerceiver
+    from llmhrc.runtime.setup import sim_task
+
+    robot, _world = sim_task("warm_up_apple", 2)
+    try:
+        perceiver = ScanPerceiver(make_detector("segmentation"))
+        first = perceiver.scene(robot)
+        again = perceiver.scene(robot, focus=["apple"])
+        assert 1 <= len(perceiver.last.frames) < len(SCAN_OFFSETS)
+        assert "apple" in {p.cls for ps in perceiver.last.detections_per_frame for p in ps}  # seen afresh
+        assert set(again.names()) == set(first.names())  # what the other views showed is kept
+        assert np.linalg.norm(again.get("apple").p - first.get("apple").p) < 0.02
+    finally:
+        robot.close()

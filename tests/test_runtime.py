@@ -342,9 +342,9 @@ def test_the_executor_tells_the_perceiver_where_it_put_what_it_carried():
     class Blind(ScanPerceiver):
         """Sees the first scan only, as if the box hid everything put into it afterwards."""
 
-        def scene(self, robot):
+        def scene(self, robot, focus=()):
             if not self.known:
-                return super().scene(robot)
+                return super().scene(robot, focus)
             return to_scene(self.known)
 
     with SimHSR(TASKS["clean_table"].scene_spec(3)) as robot:

@@ -11,7 +11,7 @@ asks for help (``needs_help``) instead of carrying on; a stop or e-stop ends it 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -141,11 +141,12 @@ class Executor:
 
     # ------------------------------------------------------------------------------------------
 
-    def perceive(self, command: str | None = None) -> Scene:
+    def perceive(self, command: str | None = None, focus: Sequence[str] = ()) -> Scene:
         """A fresh scene from perception (also emitted as ``perceived``). With the ``command`` it is
         for (its first scan), a scan that leaves the scene short of what the command needs, or with
-        objects that may hide others, is followed by a second look (``looked_again``)."""
-        scene = self.perceiver.scene(self.robot)
+        objects that may hide others, is followed by a second look (``looked_again``). With ``focus``
+        (the objects a sub-task works on), only the views that take them in are taken."""
+        scene = self.perceiver.scene(self.robot, focus) if focus else self.perceiver.scene(self.robot)
         if command is not None and isinstance(self.perceiver, ScanPerceiver):
             look = look_again(self.robot, self.perceiver, command)
             if look is not None:
@@ -183,14 +184,15 @@ class Executor:
                     return out
                 self.bus.emit(EventKind.SUBTASK_STARTED, subtask=i, description=st.description)
                 # the scene of a scan after which nothing moved is still the scene: scan once per sub-task
-                scene = self.scene if self.scene is not None and self._unmoved else self.perceive()
+                focus = _objects_of(st.calls)
+                scene = self.scene if self.scene is not None and self._unmoved else self.perceive(focus=focus)
                 cleared = not self.check_obstacles
                 for j in range(first, len(st.calls)):
                     call = st.calls[j]
                     self.control.checkpoint()
                     self._upcoming = _targets_after(plan, i, j)
                     if call.name == DMP_PUBLISH.name and j > first:
-                        scene = self.perceive()  # a taught skill needs its target where it is now
+                        scene = self.perceive(focus=focus)  # a taught skill needs its target where it is now
                     target = reach_target(call)
                     if not cleared and target is not None and target in scene:
                         cleared = True
@@ -416,6 +418,18 @@ class Executor:
                 )
             self.bus.emit(EventKind.STEP_SUCCEEDED, subtask=subtask, call=None, text=text, removal=True)
         out.removals.append(f"{obs.name} → table at ({spot[0]:.2f}, {spot[1]:.2f})")
+
+
+def _objects_of(calls: Sequence[MotionCall]) -> list[str]:
+    """The objects ``calls`` name (``bowl_above`` → ``bowl``), each once."""
+    out: list[str] = []
+    for c in calls:
+        for a in c.args:
+            if isinstance(a, str):
+                base = TargetName.parse(a).base
+                if base not in out:
+                    out.append(base)
+    return out
 
 
 def _targets_after(plan: Plan, subtask: int, call: int) -> list[str]:

@@ -7,7 +7,7 @@ the head camera and detects (YOLO, or the simulator's segmentation as a referenc
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
@@ -28,6 +28,7 @@ from llmhrc.robot.targets import cavity_floor
 SCAN_OFFSETS = (1.1, 0.55, 0.0, -0.55, -1.1)
 SCAN_DISTANCE = 1.0
 SCAN_HEIGHT = 0.82
+VIEW_HALF_ANGLE = np.radians(24.0)  # of the head camera's 28.5° half-width: what a view surely takes in
 
 
 @dataclass
@@ -60,7 +61,7 @@ class Perceiver(Protocol):
 
     name: str
 
-    def scene(self, robot: Robot) -> Scene: ...
+    def scene(self, robot: Robot, focus: Sequence[str] = ()) -> Scene: ...
 
 
 @runtime_checkable
@@ -123,8 +124,12 @@ class ScanPerceiver:
             p = obj.p
             self.known[obj.name] = Percept(obj.cls, 0.0, (0.0, 0.0, 0.0, 0.0), p, p, obj.size)
 
-    def scene(self, robot: Robot) -> Scene:
-        result = scan_scene(robot, self.detector, offsets=self.offsets)
+    def scene(self, robot: Robot, focus: Sequence[str] = ()) -> Scene:
+        """A head scan; with ``focus`` (labels of this command's objects), only the scan's views that
+        take in where they were last seen (what the rest showed is kept as it was)."""
+        spots = [self.known[n].position for n in focus if n in self.known]
+        offsets = views_of(robot, spots, self.offsets) if spots else self.offsets
+        result = scan_scene(robot, self.detector, offsets=offsets)
         self._before = dict(self.known)
         self.refresh_from(result)
         return to_scene(self.known)
@@ -148,7 +153,7 @@ class TruthPerceiver:
     def __init__(self, source: Callable[[], Scene] | None = None) -> None:
         self.source = source
 
-    def scene(self, robot: Robot) -> Scene:
+    def scene(self, robot: Robot, focus: Sequence[str] = ()) -> Scene:
         if self.source is not None:
             return self.source()
         from llmhrc.robot.sim.robot import SimHSR
@@ -182,6 +187,25 @@ def recall_hidden(perceiver: Perceiver, scene: Scene, facts: Iterable[Predicate]
             perceiver.remember(hidden)
         added[obj] = hidden
     return Scene((*scene.objects, *added.values())) if added else scene
+
+
+def views_of(robot: Robot, spots: Sequence[np.ndarray], offsets: tuple[float, ...] = SCAN_OFFSETS) -> tuple[float, ...]:
+    """The scan ``offsets`` whose view takes in any of ``spots`` (world points), from where the robot
+    stands; the nearest one where none does."""
+    x, y, yaw = robot.base_pose()
+    here = np.array([x, y])
+    fwd, left = np.array([np.cos(yaw), np.sin(yaw)]), np.array([-np.sin(yaw), np.cos(yaw)])
+    picked, nearest = [], (np.inf, offsets[0])
+    for off in offsets:
+        a = fwd * SCAN_DISTANCE + left * off
+        for p in spots:
+            b = np.asarray(p, float)[:2] - here
+            angle = float(np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12), -1.0, 1.0)))
+            nearest = min(nearest, (angle, off))
+            if angle <= VIEW_HALF_ANGLE:
+                picked.append(off)
+                break
+    return tuple(picked) or (nearest[1],)
 
 
 def scan_scene(
