@@ -15,7 +15,7 @@ import numpy as np
 
 from llmhrc.core import LlmhrcError, Scene, SceneObject
 from llmhrc.core.camera import CameraFrame
-from llmhrc.core.catalog import GRASPABLES, Kind, kind_of_label
+from llmhrc.core.catalog import APPLIANCES, GRASPABLES, Kind, kind_of, kind_of_label
 from llmhrc.core.goals import Predicate
 from llmhrc.core.scene import class_of_label
 from llmhrc.perception.detection import Detector
@@ -127,7 +127,7 @@ class ScanPerceiver:
     def scene(self, robot: Robot, focus: Sequence[str] = ()) -> Scene:
         """A head scan; with ``focus`` (labels of this command's objects), only the scan's views that
         take in where they were last seen (what the rest showed is kept as it was)."""
-        spots = [self.known[n].position for n in focus if n in self.known]
+        spots = [s for n in focus if n in self.known for s in _spots(self.known[n], self.known)]
         offsets = views_of(robot, spots, self.offsets) if spots else self.offsets
         result = scan_scene(robot, self.detector, offsets=offsets)
         self._before = dict(self.known)
@@ -187,6 +187,19 @@ def recall_hidden(perceiver: Perceiver, scene: Scene, facts: Iterable[Predicate]
             perceiver.remember(hidden)
         added[obj] = hidden
     return Scene((*scene.objects, *added.values())) if added else scene
+
+
+def _spots(p: Percept, known: dict[str, Percept]) -> list[np.ndarray]:
+    """Where a scan must look to see ``p`` again: an appliance's parts and the reach of its door (its
+    front's ends, and a door's width out in front of them), else where it was."""
+    if kind_of(p.cls) is not Kind.APPLIANCE:
+        return [p.position]
+    w = APPLIANCES[p.cls].width
+    facing = np.array([np.cos(p.yaw), np.sin(p.yaw), 0.0])
+    along = np.array([-facing[1], facing[0], 0.0])
+    ends = [p.position + along * w / 2, p.position - along * w / 2]
+    out = [p.position, *ends, *(e - facing * w for e in ends)]
+    return out + [q.position for q in known.values() if q.cls.startswith(f"{p.cls}_")]
 
 
 def views_of(robot: Robot, spots: Sequence[np.ndarray], offsets: tuple[float, ...] = SCAN_OFFSETS) -> tuple[float, ...]:
