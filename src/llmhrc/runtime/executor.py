@@ -146,7 +146,7 @@ class Executor:
         for (its first scan), a scan that leaves the scene short of what the command needs, or with
         objects that may hide others, is followed by a second look (``looked_again``). With ``focus``
         (the objects a sub-task works on), only the views that take them in are taken."""
-        scene = self.perceiver.scene(self.robot, focus) if focus else self.perceiver.scene(self.robot)
+        scene = self.perceiver.scene(self.robot, focus)
         if command is not None and isinstance(self.perceiver, ScanPerceiver):
             look = look_again(self.robot, self.perceiver, command)
             if look is not None:

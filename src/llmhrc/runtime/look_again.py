@@ -32,7 +32,7 @@ from llmhrc.core.camera import CameraFrame
 from llmhrc.core.catalog import GRASPABLES, TABLE_HEIGHT, Kind, kind_of
 from llmhrc.perception.pipeline import Percept, perceive_frame
 from llmhrc.perception.tracking import FAR_RANGE, TRACK_RADIUS
-from llmhrc.planner.needs import needed_counts, shortfalls
+from llmhrc.planner.needs import Shortfall, needed_counts, shortfalls
 from llmhrc.robot.abilities import MovesViewpoint, SetsDown
 from llmhrc.robot.base import Robot
 from llmhrc.runtime.perceive import ScanPerceiver, ScanResult
@@ -43,7 +43,7 @@ OVERLAP = 0.15  # share of the smaller box two detections must overlap in a fram
 DEPTH_GAP = 0.05  # metres of range between them
 HIDDEN_NEAR = 0.08  # metres from a hidden sample a new object of a view may stand
 TABLE_MARGIN_X = (0.06, 0.06)  # the grid reaches this far in front of / behind the place area
-CLEARANCE = 0.045  # metres from any object's box a hidden one's centre must be (it stands beside it)
+CLEARANCE = 0.02  # metres around a solid object's box where no table sample is taken
 SIDE_STEP = 0.35  # metres of a sideways base step
 # the lift of a raised look: the detector was trained on views with the lift up to 0.25 m; from much
 # higher it reads things that are not there
@@ -157,11 +157,11 @@ def table_samples(robot: Robot, scene: Scene) -> np.ndarray:
     ys = np.arange(y0, y1 + 1e-9, GRID_STEP)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, TABLE_HEIGHT + SAMPLE_HEIGHT)], axis=1)
-    solid = [(lo, hi) for lo, hi, container in _boxes(scene) if not container]
-    keep = [
-        p for p in pts if not any(np.all(p[:2] >= lo[:2] - 0.02) and np.all(p[:2] <= hi[:2] + 0.02) for lo, hi in solid)
-    ]
-    return np.asarray(keep).reshape(-1, 3)
+    free = np.ones(len(pts), dtype=bool)
+    for lo, hi, container in _boxes(scene):
+        if not container:
+            free &= ~np.all((pts[:, :2] >= lo[:2] - CLEARANCE) & (pts[:, :2] <= hi[:2] + CLEARANCE), axis=1)
+    return pts[free]
 
 
 def _in_frame(frame: CameraFrame, pts: np.ndarray) -> np.ndarray:
@@ -262,7 +262,7 @@ def _admitted(percepts: list[Percept], wanted: set[str], hidden: np.ndarray, sca
     return out
 
 
-def wanted_classes(command: str, short: list, pairs: list[tuple[Percept, Percept]]) -> set[str]:
+def wanted_classes(command: str, short: list[Shortfall]) -> set[str]:
     """The classes a second look's views may add objects of: those the scene is short of, else those
     the command names (every graspable one for a command that names none, "clean the table"). Only
     these: a view from elsewhere is one the detector knows less well, and an object it alone sees of
@@ -286,7 +286,7 @@ def look_again(robot: Robot, perceiver: ScanPerceiver, command: str, budget_s: f
         return None
     look = LookAgain([s.message() for s in short])
     look.reasons += sorted({f"{far.cls} stood behind {near.cls} in a view" for near, far in pairs})
-    wanted = wanted_classes(command, short, pairs)
+    wanted = wanted_classes(command, short)
     boxes = _boxes(scan.scene)
     hidden, blocked = hidden_samples(table_samples(robot, scan.scene), scan.frames, boxes)
     if not short:  # look behind the near ones, not at what was merely out of view
