@@ -177,17 +177,24 @@ def test_the_page_without_the_token_asks_for_it_and_nothing_moves(served, tab):
     assert all("401" in e or "Unauthorized" in e for e in tab.errors), tab.errors
 
 
+def _approve_until_help(page: Any, url: str, command: str) -> Any:
+    """Open the page, send ``command``, approve its plan and wait until the run needs help; the
+    state badge's locator."""
+    state = page.locator("#state")
+    page.goto(f"{url}/?token={TOKEN}")
+    expect(page.locator("#conn")).to_have_text("live")
+    page.fill("#chat-input", command)
+    page.press("#chat-input", "Enter")
+    expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
+    page.click("#btn-approve")
+    expect(state).to_have_attribute("data-state", "needs_help", timeout=RUN_TIMEOUT_MS)
+    return state
+
+
 def test_a_person_teaches_a_step_the_robot_cannot_do_and_the_skills_appear_in_the_library(tab, tmp_path):
     page = tab.page
-    state = page.locator("#state")
     with _serve("open_oven", tmp_path / "served") as (url, session):
-        page.goto(f"{url}/?token={TOKEN}")
-        expect(page.locator("#conn")).to_have_text("live")
-        page.fill("#chat-input", "open the oven")
-        page.press("#chat-input", "Enter")
-        expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
-        page.click("#btn-approve")
-        expect(state).to_have_attribute("data-state", "needs_help", timeout=RUN_TIMEOUT_MS)
+        state = _approve_until_help(page, url, "open the oven")
         expect(page.locator("#help-text")).to_contain_text("basic library cannot")
         expect(page.locator("#teach")).to_be_visible()
 

@@ -17,9 +17,9 @@ import pytest
 
 from llmhrc.teleop import TeleopState
 from test_ui_browser import (
-    PLAN_TIMEOUT_MS,
     RUN_TIMEOUT_MS,
     TOKEN,
+    _approve_until_help,
     _serve,
     _wait_until,
     expect,
@@ -137,27 +137,33 @@ def _grid(img: np.ndarray) -> list[float]:
     ]
 
 
+def _with_headset(page):
+    """``page`` with the emulated Quest (IWER) and its scripted device loaded before the page's own."""
+    page.add_init_script(path=str(IWER))
+    page.add_init_script(script=DEVICE)
+    return page
+
+
+def _teach(page, state) -> None:
+    page.click("#help-bar [data-option=teach]")
+    expect(state).to_have_attribute("data-state", "teaching", timeout=20_000)
+
+
+def _enter_vr(page) -> None:
+    expect(page.locator("#btn-vr")).to_be_enabled(timeout=10_000)
+    page.click("#btn-vr")
+
+
 def test_a_person_in_vr_turns_the_head_moves_the_hand_with_the_clutch_and_closes_the_gripper(tab, tmp_path):
     from PIL import Image
 
-    page = tab.page
-    page.add_init_script(path=str(IWER))
-    page.add_init_script(script=DEVICE)
-    state = page.locator("#state")
+    page = _with_headset(tab.page)
     with _serve("open_oven", tmp_path / "served") as (url, session):
-        page.goto(f"{url}/?token={TOKEN}")
-        expect(page.locator("#conn")).to_have_text("live")
-        page.fill("#chat-input", "open the oven")
-        page.press("#chat-input", "Enter")
-        expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
-        page.click("#btn-approve")
-        expect(state).to_have_attribute("data-state", "needs_help", timeout=RUN_TIMEOUT_MS)
-        page.click("#help-bar [data-option=teach]")
-        expect(state).to_have_attribute("data-state", "teaching", timeout=20_000)
+        state = _approve_until_help(page, url, "open the oven")
+        _teach(page, state)
         assert not session.stereo.attached  # nobody in VR: the pair is not rendered
 
-        expect(page.locator("#btn-vr")).to_be_enabled(timeout=10_000)
-        page.click("#btn-vr")
+        _enter_vr(page)
         _wait_until(page, "vr.session !== null && vr.images > 0", 30.0)
         _frames(page, 10)
         deadline = time.monotonic() + 15
@@ -293,23 +299,12 @@ def _replay(page, session, demo: str, seed: int) -> None:
     reason="the whole VR demonstration and roast_apple (~2 min; the apple slips on shared cores): LLMHRC_VR_E2E=1",
 )
 def test_an_oven_opening_taught_through_the_vr_controller_is_saved_and_roast_apple_succeeds_with_it(tab, tmp_path):
-    page = tab.page
-    page.add_init_script(path=str(IWER))
-    page.add_init_script(script=DEVICE)
-    state = page.locator("#state")
+    page = _with_headset(tab.page)
     with _serve("roast_apple", tmp_path / "served") as (url, session):
-        page.goto(f"{url}/?token={TOKEN}")
-        expect(page.locator("#conn")).to_have_text("live")
-        page.fill("#chat-input", "roast the apple")
-        page.press("#chat-input", "Enter")
-        expect(state).to_have_attribute("data-state", "review", timeout=PLAN_TIMEOUT_MS)
-        page.click("#btn-approve")
-        expect(state).to_have_attribute("data-state", "needs_help", timeout=RUN_TIMEOUT_MS)
+        state = _approve_until_help(page, url, "roast the apple")
         expect(page.locator("#help-text")).to_contain_text("open")
-        page.click("#help-bar [data-option=teach]")
-        expect(state).to_have_attribute("data-state", "teaching", timeout=20_000)
-        expect(page.locator("#btn-vr")).to_be_enabled(timeout=10_000)
-        page.click("#btn-vr")
+        _teach(page, state)
+        _enter_vr(page)
         _wait_until(page, "vr.session !== null && vr.images > 0", 30.0)
 
         _replay(page, session, "open_oven", seed=0)
