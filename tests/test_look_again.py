@@ -33,11 +33,12 @@ def test_a_point_past_the_far_range_is_not_seen():
 
 
 def test_a_cup_hidden_behind_a_bottle_from_the_first_view_is_found_by_the_second_look():
-    """Put&Stack seed 1: from where the robot stands, cup1 is behind bottle1 (3.5 cm off the line of
-    sight, at the far end of the table). The scan sees one cup; "stack the cups" needs two; the
-    second look steps sideways with the lift raised, sees both, and the executor logs why and how."""
+    """Put&Stack seed 1 with cup1 set down just behind bottle1 on the line of sight from the head
+    camera: the scan sees one cup; "stack the cups" needs two; the second look steps sideways with
+    the lift raised, sees both, and the executor logs why and how."""
     from llmhrc.evaluation.trials import match_labels
     from llmhrc.perception.detectors import make_detector
+    from llmhrc.robot.sim import staging
     from llmhrc.robot.sim.tasks import TASKS
     from llmhrc.runtime.events import EventKind
     from llmhrc.runtime.executor import Executor
@@ -47,6 +48,10 @@ def test_a_cup_hidden_behind_a_bottle_from_the_first_view_is_found_by_the_second
     command = TASKS["put_stack"].command
     robot, world = sim_task("put_stack", 1)
     try:
+        w = robot.world
+        eye = w.data.cam_xpos[w.model.camera("head_rgbd").id]
+        staging.set_down(w, "cup1", staging.spot_behind(w, "cup1", "bottle1", eye, gap=0.01))
+        w.step(staging.SETTLE_STEPS)
         truth = world.known_scene()
         perceiver = ScanPerceiver(make_detector("yolo", None, tiles=True))
         first = perceiver.scene(robot)

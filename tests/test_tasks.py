@@ -20,6 +20,13 @@ def test_the_papers_sequence_succeeds_on_at_least_9_of_10_seeds(task):
     assert len(failures) <= 1, failures
 
 
+def test_an_apple_carried_to_the_microwave_rides_over_its_front_edge_as_the_base_drives_up():
+    """warm_up_apple seed 22: the base's last leg brought the held apple level with the microwave's
+    top into its front edge, and the apple was knocked out of the hand."""
+    r = run_reference_trial("warm_up_apple", 22)
+    assert r.success, (r.reason, r.failed_call, r.failure)
+
+
 @pytest.mark.slow
 def test_opening_the_oven_with_the_basic_library_fails_on_every_seed_because_its_hinge_is_horizontal():
     for s in SEEDS:

@@ -53,3 +53,24 @@ def test_tiled_detection_finds_a_plate_far_across_the_table():
     full = sorted(d.cls for d in plain.detect(frame))
     merged = sorted(d.cls for d in tiled.detect(frame))
     assert all(merged.count(c) <= max(1, full.count(c)) + 1 for c in set(merged))
+
+
+@pytest.mark.parametrize("seed", [3, 7, 11, 13, 17])
+def test_a_bottle_inside_the_storage_box_is_detected(seed):
+    """The scan from where the robot starts finds the storage box and, in it, the bottle (the
+    detector's training set stages things inside containers)."""
+    from llmhrc.core.catalog import CONTAINERS
+    from llmhrc.robot.sim import staging
+
+    spec = kitchen.generate(seed, required=("bottle", "storage_box"), exclusive=("bottle", "storage_box"))
+    with SimHSR(spec) as robot:
+        staging.place_inside(robot.world, "bottle", "storage_box", np.random.default_rng(seed))
+        robot.world.step(staging.SETTLE_STEPS)
+        box_at = robot.world.body_pos("storage_box")
+        scene = scan_scene(robot, make_detector("yolo", DEFAULT_WEIGHTS, tiles=True)).labelled
+    [box] = [p for p in scene.values() if p.cls == "storage_box"]
+    assert np.linalg.norm(box.position[:2] - box_at[:2]) < 0.05
+    c = CONTAINERS["storage_box"]
+    bottles = [p for p in scene.values() if p.cls == "bottle"]
+    inside = [p for p in bottles if np.linalg.norm(p.position[:2] - box_at[:2]) < c.radius_y]
+    assert len(inside) == 1

@@ -27,17 +27,28 @@ def _default_dataset() -> Path:
 @perception_app.command("dataset")
 def perception_dataset(
     out: Annotated[Path | None, typer.Option(help="dataset folder (default: LLMHRC_HOME/datasets/kitchen)")] = None,
-    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="training images")] = 1000,
+    train: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="training images")] = 1500,
     val: Annotated[int, typer.Option(min=1, max=COUNT_MAX, help="validation images")] = 120,
     test: Annotated[
         int, typer.Option(min=1, max=COUNT_MAX, help="held-out test images (scenes training never sees)")
     ] = 200,
+    test_staged: Annotated[
+        int,
+        typer.Option(
+            min=0, max=COUNT_MAX, help="held-out images of staged scenes: things inside containers, behind others"
+        ),
+    ] = 200,
 ) -> None:
-    """Render randomised kitchens from the head camera and write YOLO-format boxes from segmentation."""
+    """Render randomised kitchens from the head camera and write YOLO-format boxes from segmentation.
+
+    Half the training scenes are staged as the runtime meets them: things inside the storage box, the
+    bowl or an open appliance, and things standing behind others.
+    """
     from llmhrc.robot.sim import dataset
 
     root = out or _default_dataset()
-    counts = {"train": train, "val": val, "test": test}
+    counts = {"train": train, "val": val, "test": test, "test_staged": test_staged}
+    counts = {k: n for k, n in counts.items() if n}
     with progress_bar() as progress:
         bars = {k: progress.add_task(k, total=n) for k, n in counts.items()}
         yaml = dataset.write_yolo_dataset(root, counts, progress=lambda split: progress.advance(bars[split]))
@@ -51,8 +62,17 @@ def perception_train(
     imgsz: Annotated[int, typer.Option(min=32, max=4096, help="training image size")] = 320,
     batch: Annotated[int, typer.Option(min=1, max=1024)] = 16,
     weights_out: Annotated[Path | None, typer.Option(help="where to write the ONNX model")] = None,
+    start: Annotated[
+        str,
+        typer.Option(
+            "--from", help="'shipped' (fine-tune the shipped model), 'scratch', or an ONNX model to fine-tune"
+        ),
+    ] = "shipped",
 ) -> None:
-    """Train yolov8n from scratch on CPU and export it to ONNX (install with `pip install -e .[train-vision]`)."""
+    """Fine-tune yolov8n (or train it from scratch) on CPU and export it to ONNX.
+
+    Needs the train-vision extra: `pip install -e .[train-vision]`.
+    """
     from llmhrc.core.paths import data_home
     from llmhrc.perception.detectors import DEFAULT_WEIGHTS
     from llmhrc.perception.training import export_onnx, train
@@ -60,8 +80,11 @@ def perception_train(
     data = data or _default_dataset() / "data.yaml"
     if not data.is_file():
         raise typer.BadParameter(f"{data} does not exist: run `llmhrc perception dataset` first")
+    init = None if start == "scratch" else DEFAULT_WEIGHTS if start == "shipped" else Path(start)
+    if init is not None and not init.is_file():
+        raise typer.BadParameter(f"--from {start}: {init} is not a file; use shipped, scratch or an ONNX model")
     try:
-        best = train(data, epochs=epochs, imgsz=imgsz, batch=batch, out_dir=data_home() / "runs")
+        best = train(data, epochs=epochs, imgsz=imgsz, batch=batch, out_dir=data_home() / "runs", start=init)
     except ModuleNotFoundError as e:
         console.print(
             f"[red]{e}[/]: training needs the train-vision extra: "
@@ -78,38 +101,61 @@ def perception_eval(
     weights: Annotated[
         Path | None, typer.Option(help="ONNX model (default: LLMHRC_YOLO_WEIGHTS or the shipped one)")
     ] = None,
+    baseline: Annotated[
+        Path | None, typer.Option(help="a second ONNX model measured side by side on the same images")
+    ] = None,
     scenes: Annotated[
-        int, typer.Option(min=1, max=COUNT_MAX, help="fresh held-out scenes for the 3-D position error")
+        int, typer.Option(min=0, max=COUNT_MAX, help="fresh held-out scenes for the 3-D position error (0: none)")
     ] = 30,
     out: Annotated[Path, typer.Option(help="JSON file for the results")] = Path("out/perception_eval.json"),
 ) -> None:
-    """mAP50 and mAP50-95 on the held-out split, 3-D error against the AR-marker truth, time per frame."""
+    """mAP50 and mAP50-95 on the held-out splits (plain and staged), 3-D error against the AR-marker
+    truth, time per frame; with --baseline, the same detection figures for a second model."""
     from llmhrc.evaluation.perception import detection_map, position_errors
     from llmhrc.perception.detectors import make_detector
 
     root = data or _default_dataset()
     if not (root / "images" / "test").is_dir():
         raise typer.BadParameter(f"{root} has no test split: run `llmhrc perception dataset` first")
-    yolo = make_detector("yolo", weights)
-    seg = make_detector("segmentation")
-    result: dict[str, object] = {"weights": str(yolo.weights)}  # type: ignore[attr-defined]
-    console.print("detection on the held-out split …")
-    # mAP is computed over the whole precision-recall curve: keep low-score detections too
-    result["yolo_detection"] = detection_map(make_detector("yolo", weights, conf=0.01), root, "test")
-    with progress_bar() as progress:
-        bar = progress.add_task("3-D error", total=scenes)
-        result["position_error"] = position_errors(
-            {"segmentation": seg, "yolo": yolo}, scenes, progress=lambda: progress.advance(bar)
-        )
+    if baseline is not None and not baseline.is_file():
+        raise typer.BadParameter(f"--baseline {baseline} is not a file")
+    splits = [s for s in ("test", "test_staged") if (root / "images" / s).is_dir()]
+
+    def detection(model: Path | None) -> dict[str, object]:
+        # mAP is computed over the whole precision-recall curve: keep low-score detections too
+        det = make_detector("yolo", model, conf=0.01)
+        found = {"weights": str(det.weights)}  # type: ignore[attr-defined]
+        for split in splits:
+            console.print(f"detection on the held-out split {split!r} with {Path(found['weights']).name} …")
+            found[split] = detection_map(det, root, split)
+        return found
+
+    result: dict[str, object] = {"yolo_detection": detection(weights)}
+    if baseline is not None:
+        result["baseline_detection"] = detection(baseline)
+    if scenes:
+        yolo, seg = make_detector("yolo", weights), make_detector("segmentation")
+        with progress_bar() as progress:
+            bar = progress.add_task("3-D error", total=scenes)
+            result["position_error"] = position_errors(
+                {"segmentation": seg, "yolo": yolo}, scenes, progress=lambda: progress.advance(bar)
+            )
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
-    det = result["yolo_detection"]
-    pos = result["position_error"]
-    console.print(
-        f"YOLO mAP50 {det['mAP50']:.3f}, mAP50-95 {det['mAP50_95']:.3f}, {det['ms_per_image_median']} ms/image; "
-        f"3-D error median: segmentation {pos['segmentation']['median_mm']} mm, yolo {pos['yolo']['median_mm']} mm; "
-        f"written to {out}"
-    )
+    t = Table("model", *(f"{s} mAP50 / mAP50-95" for s in splits), "ms/image")
+    for key in ("yolo_detection", "baseline_detection"):
+        if key in result:
+            r = result[key]
+            cells = [f"{r[s]['mAP50']:.3f} / {r[s]['mAP50_95']:.3f}" for s in splits]  # type: ignore[index]
+            t.add_row(Path(r["weights"]).name, *cells, str(r[splits[0]]["ms_per_image_median"]))  # type: ignore[index]
+    out_console.print(t)
+    if "position_error" in result:
+        pos = result["position_error"]
+        console.print(
+            f"3-D error median: segmentation {pos['segmentation']['median_mm']} mm, "  # type: ignore[index]
+            f"yolo {pos['yolo']['median_mm']} mm"  # type: ignore[index]
+        )
+    console.print(f"written to {out}")
 
 
 def perceive(

@@ -43,6 +43,8 @@ HANDLE_ON_ARC = 0.04  # a handle detection this far from every place its door ca
 
 BORDER_PX = 4  # a box this near the image's border is cut off (the detector's edges wander a few pixels)
 
+SAME_CONTAINER_IOU = 0.7  # two container boxes overlapping more than this in a frame are one container
+
 
 @dataclass(frozen=True)
 class BodyEvidence:
@@ -213,7 +215,46 @@ def perceive_frame(detector: Detector, frame: CameraFrame) -> list[Percept]:
         p = place(det, frame, dets)
         if p is not None:
             out.append(p)
-    return out
+    return one_per_place(out)
+
+
+def _body_radius(cls: str) -> float | None:
+    if cls in GRASPABLES:
+        return GRASPABLES[cls].radius
+    if cls in CONTAINERS:
+        return min(CONTAINERS[cls].radius_x, CONTAINERS[cls].radius_y)
+    return None
+
+
+def _box_iou(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
+    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = iw * ih
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def _same_thing(k: Percept, p: Percept) -> bool:
+    """Whether the better detection ``k`` and ``p`` are one free object: of one class and closer than
+    its radius, or two containers boxed alike (a cut-off bowl was boxed as a storage box too; a
+    thing inside a container is none of these)."""
+    rk, rp = _body_radius(k.cls), _body_radius(p.cls)
+    if rk is None or rp is None:
+        return False
+    if k.cls == p.cls and np.linalg.norm(k.position[:2] - p.position[:2]) < min(rk, rp):
+        return True
+    return k.cls in CONTAINERS and p.cls in CONTAINERS and _box_iou(k.box, p.box) > SAME_CONTAINER_IOU
+
+
+def one_per_place(percepts: list[Percept]) -> list[Percept]:
+    """One free object per place (``_same_thing``), the better detection: the image overlap keeps
+    apart a storage box boxed whole and again without its contents, but two real ones cannot
+    stand that close."""
+    keep: list[Percept] = []
+    for p in sorted(percepts, key=lambda p: -p.score):
+        if not any(_same_thing(k, p) for k in keep):
+            keep.append(p)
+    return [p for p in percepts if any(p is k for k in keep)]
 
 
 def _owner(cls: str) -> str | None:

@@ -1,4 +1,5 @@
-"""Train the kitchen YOLO detector from scratch with ultralytics (the ``train-vision`` extra), offline.
+"""Train the kitchen YOLO detector with ultralytics (the ``train-vision`` extra), offline: from
+scratch, or fine-tuned from an ONNX model (the shipped one) rebuilt by ``onnx_import``.
 
 ultralytics is kept off the network (``YOLO_OFFLINE``, no auto-install, a local font)
 and PyPI's torchvision, which fails to import beside the CPU torch build
@@ -36,14 +37,32 @@ def offline_environment(config_dir: Path) -> None:
 
 
 def train(
-    data_yaml: Path, *, epochs: int, imgsz: int, batch: int, out_dir: Path, workers: int = 2, patience: int = 50
+    data_yaml: Path,
+    *,
+    epochs: int,
+    imgsz: int,
+    batch: int,
+    out_dir: Path,
+    workers: int = 2,
+    patience: int = 50,
+    start: Path | None = None,
 ) -> Path:
-    """Train from scratch; returns the best ``.pt`` weights."""
+    """Train from scratch, or fine-tune from the ONNX model ``start``; returns the best ``.pt`` weights."""
     offline_environment(data_home() / "ultralytics")
     register_torch_nms()
     from ultralytics import YOLO
 
-    model = YOLO(MODEL_CONFIG)
+    if start is None:
+        model = YOLO(MODEL_CONFIG)
+        tuning: dict[str, object] = {"pretrained": False}
+    else:
+        from llmhrc.perception.onnx_import import model_from_onnx, save_checkpoint
+
+        images = sorted((data_yaml.parent / "images" / "train").glob("*.jpg"))
+        rebuilt, _ = model_from_onnx(start, images[:: max(1, len(images) // 48)])
+        model = YOLO(str(save_checkpoint(rebuilt, out_dir / "start" / f"{start.stem}.pt")))
+        # a fine-tune: a short warm-up from weights that already detect
+        tuning = {"pretrained": True, "warmup_epochs": 1.0}
     model.train(
         data=str(data_yaml),
         epochs=epochs,
@@ -57,11 +76,11 @@ def train(
         plots=False,
         amp=False,
         patience=patience,
-        pretrained=False,
         verbose=False,
         mosaic=1.0,
         close_mosaic=max(1, epochs // 10),
         fliplr=0.0,
+        **tuning,
     )
     return out_dir / "train" / "weights" / "best.pt"
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from llmhrc.core import InvalidArgumentError, Pose, Scene, SceneObject, TargetName
-from llmhrc.core.catalog import APPLIANCES, CONTAINERS, TABLE_HEIGHT, Kind, kind_of
+from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, TABLE_HEIGHT, Kind, kind_of
 from llmhrc.core.geometry import rot_z
 
 PLACE_CLEARANCE = 0.010  # the paper's "_above": 10 mm over the target
@@ -23,6 +23,9 @@ RIM_CLEARANCE = 0.04  # the fingers pass this far over the rim of a container th
 MIN_GRIP = 0.015  # the fingers close at least this far below the object's top
 SPOT_MARGIN = 0.03  # metres kept clear of a container's walls for the error of its perceived pose
 BOTTOM_DOOR_CLEARANCE = 0.04  # set down this much higher in a cavity behind an open bottom-hinged door
+# what is carried into a side-hinged appliance comes down this far in front of its face (m); from
+# 0.20 m out, 4 cm short of the face, an apple carried over the microwave's top scraped down it
+OPENING_CLEARANCE = 0.05
 
 
 @dataclass(frozen=True)
@@ -169,9 +172,12 @@ def resolve(name: str, scene: Scene, *, held: Held | None, workspace_yaw: float)
         local = np.array([x0 + depth * (x1 - x0), (y0 + y1) / 2.0, z0 + 0.015 + over + lift])
         p = obj.p + rot_z(obj.yaw) @ local
         r = hand_rotation(a)
+        approach = 0.20
         if bottom:  # hand rolled over: the wrist and arm pass above the door's free end
             r = r @ np.diag([-1.0, -1.0, 1.0])
-        return Target(Pose.from_matrix(p, r), a, 0.20, obj)
+        elif held is not None and held.cls in GRASPABLES:  # come down in front of the face, not on it
+            approach = max(approach, local[0] + GRASPABLES[held.cls].radius + OPENING_CLEARANCE)
+        return Target(Pose.from_matrix(p, r), a, approach, obj)
 
     # free objects and open containers
     top = object_bottom(obj) + obj.size[2]

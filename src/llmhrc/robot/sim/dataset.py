@@ -1,8 +1,10 @@
 """Labelled detection images rendered from randomised kitchens (YOLO format).
 
 Each scene is drawn from a seed with extra visual variation (lights, open doors,
-clutter that belongs to no class); the robot's base, lift and head are placed at
-random poses in front of the table and the head camera renders RGB plus a
+clutter that belongs to no class), and a share of them is staged as the runtime meets
+them (``staging``: things inside containers and appliances, things behind others); the
+robot's base, lift and head are placed at random poses in front of the table (in staged
+scenes, half the views from about where the robot starts) and the head camera renders RGB plus a
 per-geom segmentation, from which every visible instance gets a box. Splits are
 disjoint seed ranges, so held-out images show scenes training never saw.
 """
@@ -18,12 +20,16 @@ import mujoco
 import numpy as np
 
 from llmhrc.core.catalog import APPLIANCES, all_classes
-from llmhrc.robot.sim import hsr_model, kitchen
+from llmhrc.robot.sim import hsr_model, kitchen, staging
 from llmhrc.robot.sim.camera import HeadCamera
 from llmhrc.robot.sim.world import World
 
 CLASSES: tuple[str, ...] = tuple(all_classes())
-SPLIT_SEEDS = {"train": 0, "val": 500_000, "test": 900_000}
+SPLIT_SEEDS = {"train": 0, "val": 500_000, "test": 900_000, "test_staged": 950_000}
+# the share of a split's scenes staged with things inside containers and behind others (staging.py);
+# "test" stays as the shipped model was measured on, "test_staged" is all staged
+STAGED_FRACTION = {"train": 0.5, "val": 0.5, "test": 0.0, "test_staged": 1.0}
+NEAR_START_VIEWS = 0.5  # the share of a staged scene's views taken from about where the robot starts
 MIN_BOX_PIXELS = 30  # visible pixels an instance needs to be labelled
 MIN_BOX_SIDE = 4
 
@@ -69,11 +75,16 @@ def varied_spec(seed: int) -> kitchen.SceneSpec:
     return replace(spec, door_angles=doors, brightness=float(rng.uniform(0.6, 1.4)), clutter=tuple(clutter))
 
 
-def place_camera(world: World, rng: np.random.Generator) -> None:
-    """Teleport base, lift and head to a random viewpoint looking at the table (dataset only)."""
+def place_camera(world: World, rng: np.random.Generator, *, near_start: bool = False) -> None:
+    """Teleport base, lift and head to a random viewpoint looking at the table (dataset only);
+    ``near_start``: within 10 cm of the scene's start pose, where the runtime's first scan stands."""
     d, m = world.data, world.model
-    x = float(rng.uniform(-0.1, 0.55))
-    y = float(rng.uniform(-1.3, 1.3))
+    if near_start:
+        x = float(world.spec.base[0] + rng.uniform(-0.1, 0.1))
+        y = float(world.spec.base[1] + rng.uniform(-0.1, 0.1))
+    else:
+        x = float(rng.uniform(-0.1, 0.55))
+        y = float(rng.uniform(-1.3, 1.3))
     look = np.array([rng.uniform(1.0, 1.35), y + rng.uniform(-0.6, 0.6), kitchen.TABLE_HEIGHT + rng.uniform(0.0, 0.2)])
     yaw = float(np.arctan2(look[1] - y, look[0] - x) + rng.uniform(-0.3, 0.3))
     lift = float(rng.uniform(0.0, 0.25))
@@ -120,19 +131,24 @@ def samples(split: str, n_images: int, views_per_scene: int = 4) -> Iterator[tup
     scene = 0
     while made < n_images:
         seed = base + scene
+        stage_rng = np.random.default_rng(20_000_003 + seed)
+        staged = bool(stage_rng.random() < STAGED_FRACTION[split])
         spec = varied_spec(seed)
+        if staged:
+            spec = staging.open_one_door(spec, stage_rng)
         world = World(spec)
         world.step(150)  # let objects settle
+        what = staging.stage(world, stage_rng) if staged else {}
         camera = HeadCamera(world.model)
         rng = np.random.default_rng(seed)
         try:
             for v in range(views_per_scene):
                 if made >= n_images:
                     break
-                place_camera(world, rng)
+                place_camera(world, rng, near_start=staged and rng.random() < NEAR_START_VIEWS)
                 frame = camera.frame(world.data, depth=False)
                 boxes = boxes_from_segmentation(world, camera.geom_segmentation(world.data))
-                meta = {"seed": seed, "view": v, "K": frame.K.tolist(), "T_cw": frame.T_cw.tolist()}
+                meta = {"seed": seed, "view": v, "K": frame.K.tolist(), "T_cw": frame.T_cw.tolist(), "staged": what}
                 yield f"{split}_{seed:07d}_{v}", frame.rgb, boxes, meta
                 made += 1
         finally:

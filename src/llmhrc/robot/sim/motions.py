@@ -30,6 +30,7 @@ WORKSPACE = ((-3.0, 3.0), (-3.0, 3.0), (0.05, 1.45))  # grasp-site limits, metre
 MAX_MOTION_S = 60.0  # robot seconds one motion may take before it is refused as a timeout
 SERVO_BASE_COST = 0.02  # teleoperation: the whole-body IK moves the base readily
 KNOB_PREGRASP_WIDTH = 0.06  # metres between the fingers when approaching a knob
+HELD_OVER_APPLIANCE = 0.03  # metres between what is carried and an appliance's top as the base drives up
 SERVO_IK_ITERS = 10  # IK iterations per teleoperation step (the target is at most a step away)
 SERVO_POSTURE_SCALE = 0.02  # the arm's posture weight while teleoperated, relative to planned motions
 FOLLOW_BASE_COST = 0.02
@@ -416,6 +417,12 @@ class HsrMotions:
         clear_z = max(cur.p[2], pre.p[2]) + 0.03
         if self.held is not None and scene is not None:
             clear_z = max(clear_z, self._clutter_top(scene) + self.held.grasp_height + 0.03)
+        if self.held is not None and tgt.obj is not None and kind_of(tgt.obj.cls) is Kind.APPLIANCE:
+            # the base's last leg brings the arm up to the appliance as it is held: what is carried
+            # rides over the appliance's front edge, then comes down in front of the opening
+            # (level with its top, an apple caught the microwave's edge: warm_up_apple seed 22)
+            top = float(tgt.obj.p[2]) + APPLIANCES[tgt.obj.cls].height
+            clear_z = max(clear_z, top + self.held.grasp_height + HELD_OVER_APPLIANCE)
         if np.linalg.norm(hint[:2] - self.q()[:2]) > 0.25:
             if self.held is not None:  # what is held rides over open doors while the base drives
                 res = self._execute_poses(
