@@ -15,7 +15,7 @@ from llmhrc.perception.detection import Detection
 from llmhrc.perception.detectors import make_detector
 from llmhrc.perception.detectors.segmentation import SegmentationDetector
 from llmhrc.perception.metrics import MAP50, mean_ap
-from llmhrc.perception.pipeline import perceive_frame, place
+from llmhrc.perception.pipeline import Percept, one_per_place, perceive_frame, place
 from llmhrc.perception.tracking import LabelTracker
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.robot import SimHSR
@@ -396,3 +396,22 @@ def test_a_part_read_twice_or_as_another_part_is_one_part():
     assert scene == {"oven_knob": "oven_knob", "microwave_knob": "microwave_knob", "cup": "cup"}
     kept = tracker.relabel((0.15, 0.0, 0.0))["oven_knob"]
     assert np.allclose(kept.position, (0.98, 1.05, 0.87))
+
+
+def _free(cls: str, xy: tuple[float, float], score: float, box=(0.0, 0.0, 10.0, 10.0)) -> Percept:
+    p = np.array([xy[0], xy[1], 0.77])
+    return Percept(cls, score, box, p, p, (0.07, 0.07, 0.07))
+
+
+def test_one_free_object_per_place_in_a_frame():
+    # a storage box boxed whole and again without the bottle in it: 1 cm apart, one box, the better
+    box, again = _free("storage_box", (1.18, 0.45), 0.78), _free("storage_box", (1.18, 0.44), 0.5)
+    bottle = _free("bottle", (1.19, 0.47), 0.9)  # inside the box: no rival to it
+    assert one_per_place([box, again, bottle]) == [box, bottle]
+    # a cut-off bowl boxed as a storage box too: placed 14 cm apart, but the boxes coincide
+    bowl = _free("bowl", (1.08, 0.27), 0.89, (521, 285, 635, 351))
+    phantom = _free("storage_box", (1.085, 0.41), 0.46, (522, 284, 639, 353))
+    assert one_per_place([phantom, bowl]) == [bowl]
+    # two cups side by side, touching: two cups
+    cups = [_free("cup", (1.1, 0.0), 0.9), _free("cup", (1.1, 0.069), 0.8)]
+    assert one_per_place(cups) == cups

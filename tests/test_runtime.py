@@ -216,9 +216,11 @@ def test_a_failed_step_leaves_the_robot_still_and_asks_for_help():
         assert EventKind.STEP_FAILED in kinds and kinds[-1] is EventKind.HELP_NEEDED
         assert "teach" in events[-1].data["options"]
         assert not any(e.kind is EventKind.STEP_STARTED and e.data.get("call") == 3 for e in events)
+        assert "short" in out.detail  # held, the apple was stopped by the shut door
+        robot.settle(0.5)  # the arm eases off the door it was pressed against
         q = robot.q()
         robot.settle(1.0)
-        assert np.abs(robot.q() - q).max() < 0.02  # holds still
+        assert np.abs(robot.q() - q).max() < 0.02  # then holds still: the motion does not go on
 
 
 def test_a_stopped_run_ends_with_the_stop_latency_in_its_event():
@@ -262,6 +264,29 @@ def test_a_cut_off_view_does_not_move_an_object_seen_whole_before():
     assert out["storage_box"].position[1] == pytest.approx(-0.5)
     out = carry_labels(known, {"storage_box": p("storage_box", 1.17, -0.6)})  # seen whole: it moved
     assert out["storage_box"].position[1] == pytest.approx(-0.6)
+
+
+def test_a_container_seen_only_cut_off_far_from_its_place_is_no_second_container():
+    """clean_table seed 8: a sub-task's first view showed the storage box's corner at the frame's
+    border, placed 31 cm from the box; it became storage_box2, with the cup "inside" it."""
+    from llmhrc.perception.pipeline import Percept
+    from llmhrc.perception.tracking import LabelTracker
+
+    def p(x, y, truncated=False):
+        pos = np.array([x, y, 0.77])
+        return Percept("storage_box", 0.8, (0, 0, 1, 1), pos, pos, (0.26, 0.32, 0.1), truncated=truncated)
+
+    base = (0.2, 0.0, 0.0)
+    for frames in ([[p(1.10, -0.85, True)], [p(1.12, -1.16)]], [[p(1.12, -1.16)], [p(1.10, -0.85, True)]]):
+        tracker = LabelTracker()
+        for f in frames:
+            tracker.update(f, base)
+        out = tracker.relabel(base)
+        assert sorted(out) == ["storage_box"] and out["storage_box"].position[1] == pytest.approx(-1.16)
+    known = {"storage_box": p(1.12, -1.16)}
+    assert sorted(carry_labels(known, {"storage_box": p(1.10, -0.85, True)})) == ["storage_box"]
+    two = carry_labels(known, {"storage_box": p(1.12, -1.16), "storage_box2": p(1.10, -0.4)})
+    assert sorted(two) == ["storage_box", "storage_box2"]  # a second one seen whole is one
 
 
 def test_a_second_microwave_seen_mid_command_is_a_misdetection_and_gets_no_label():

@@ -227,6 +227,16 @@ class LabelTracker:
             same = [t for t in self.tracks if t.cls == p.cls]
             if i in used_p or (p.truncated and kind_of(p.cls) is Kind.APPLIANCE and not self._founds(p, same)):
                 continue  # a cut-off view of an appliance does not found a new one (but see _founds)
+            if kind_of(p.cls) is Kind.CONTAINER and same:
+                # a container cut off at the frame's border is placed from the part it shows: it does
+                # not found a second one of its class, and a whole view takes its place
+                cut = [t for t in same if t.percept.truncated]
+                if p.truncated:
+                    continue
+                if cut:
+                    track = min(cut, key=lambda t: float(np.linalg.norm(t.percept.position[:2] - p.position[:2])))
+                    track.percept, track.seen = p, track.seen + 1
+                    continue
             known = self._explained_by(p, same)
             if known is not None:  # a poor estimate of one we have: its view joins that one's
                 known.percept = fuse_appliance(known.percept, p)
@@ -316,6 +326,8 @@ def carry_labels(known: dict[str, Percept], fresh: dict[str, Percept]) -> dict[s
                 out[old[j][0]] = _kept(old[j][1], new[i], near=True)
         # a far detection no known object explains is left out: not a moved object, nor a new one
         rest_new = [i for i in range(len(new)) if i not in used_new and new[i].range_m <= FAR_RANGE]
+        if kind_of(cls) is Kind.CONTAINER and old:  # nor a container only seen cut off (see update)
+            rest_new = [i for i in rest_new if not new[i].truncated]
         rest_old = [j for j in range(len(old)) if j not in used_old]
         # the one that moved (a container is not: the basic library cannot pick one up, so one
         # seen far from where it was is another, or a misdetection)
