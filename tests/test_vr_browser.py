@@ -296,7 +296,8 @@ def _replay(page, session, demo: str, seed: int) -> None:
 
 @pytest.mark.skipif(
     not os.environ.get("LLMHRC_VR_E2E"),
-    reason="the whole VR demonstration and roast_apple (~2 min; the apple slips on shared cores): LLMHRC_VR_E2E=1",
+    reason="the whole VR demonstration and roast_apple (~2 min; beside the ROS tests it can end asking for help): "
+    "LLMHRC_VR_E2E=1",
 )
 def test_an_oven_opening_taught_through_the_vr_controller_is_saved_and_roast_apple_succeeds_with_it(tab, tmp_path):
     page = _with_headset(tab.page)
