@@ -30,7 +30,7 @@ def test_the_model_rebuilt_from_the_shipped_onnx_gives_the_same_detections(image
     import torch
 
     from llmhrc.core.paths import data_home
-    from llmhrc.perception.onnx_import import _letterboxed, model_from_onnx
+    from llmhrc.perception.onnx_import import letterboxed, model_from_onnx
     from llmhrc.perception.training import offline_environment
     from llmhrc.torch_compat import register_torch_nms
 
@@ -38,7 +38,7 @@ def test_the_model_rebuilt_from_the_shipped_onnx_gives_the_same_detections(image
     register_torch_nms()
     model, imgsz = model_from_onnx(DEFAULT_WEIGHTS, images[:4])
     assert imgsz == 320 and len(model.names) == 14
-    x = _letterboxed(images[4:], imgsz)
+    x = letterboxed(images[4:], imgsz)
     model.eval()
     with torch.no_grad():
         ours = model(x)[0].numpy()

@@ -42,19 +42,14 @@ def onnx_initializers(path: Path) -> tuple[dict[str, np.ndarray], list[str], int
     return weights, [names[i] for i in sorted(names)], int(dims[2].dim_value or 320)
 
 
-def _letterboxed(images: list[Path], imgsz: int):
+def letterboxed(images: list[Path], imgsz: int):
+    """A float batch (N, 3, imgsz, imgsz) of image files, letterboxed as the detector does."""
     import torch
     from PIL import Image
 
-    batch = []
-    for p in images:
-        img = Image.open(p).convert("RGB")
-        s = imgsz / max(img.size)
-        w, h = round(img.size[0] * s), round(img.size[1] * s)
-        canvas = np.full((imgsz, imgsz, 3), 114, np.uint8)
-        px, py = (imgsz - w) // 2, (imgsz - h) // 2
-        canvas[py : py + h, px : px + w] = np.asarray(img.resize((w, h), Image.BILINEAR))
-        batch.append(canvas)
+    from llmhrc.perception.detectors.yolo import letterbox
+
+    batch = [letterbox(np.asarray(Image.open(p).convert("RGB")), imgsz)[0] for p in images]
     return torch.from_numpy(np.stack(batch)).permute(0, 3, 1, 2).float() / 255.0
 
 
@@ -96,7 +91,7 @@ def model_from_onnx(path: Path, images: list[Path], config: str = "yolov8n.yaml"
             bn.bias.copy_(b)
             bn.running_mean.zero_()
             bn.running_var.fill_(1.0 - bn.eps)
-    _unfold_norms(model, convs, biases, _letterboxed(images[:STAT_IMAGES], imgsz))
+    _unfold_norms(model, convs, biases, letterboxed(images[:STAT_IMAGES], imgsz))
     return model, imgsz
 
 

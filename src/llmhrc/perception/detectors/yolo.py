@@ -51,6 +51,20 @@ def _merge(dets: list[Detection], iou: float, inside: float = 0.8) -> list[Detec
     return out
 
 
+def letterbox(rgb: np.ndarray, imgsz: int) -> tuple[np.ndarray, float, tuple[int, int]]:
+    """``rgb`` scaled to fit an ``imgsz`` square, padded grey as YOLO was trained: (image, scale, pad)."""
+    from PIL import Image
+
+    h, w = rgb.shape[:2]
+    s = imgsz / max(h, w)
+    nw, nh = round(w * s), round(h * s)
+    img = np.asarray(Image.fromarray(rgb).resize((nw, nh), Image.BILINEAR))
+    canvas = np.full((imgsz, imgsz, 3), 114, np.uint8)
+    px, py = (imgsz - nw) // 2, (imgsz - nh) // 2
+    canvas[py : py + nh, px : px + nw] = img
+    return canvas, s, (px, py)
+
+
 class YoloOnnxDetector(Detector):
     """A YOLO model in ONNX format.
 
@@ -97,18 +111,6 @@ class YoloOnnxDetector(Detector):
         self.conf, self.iou = conf, iou
         self.tiles = tiles
 
-    def _letterbox(self, rgb: np.ndarray) -> tuple[np.ndarray, float, tuple[int, int]]:
-        from PIL import Image
-
-        h, w = rgb.shape[:2]
-        s = self.imgsz / max(h, w)
-        nw, nh = round(w * s), round(h * s)
-        img = np.asarray(Image.fromarray(rgb).resize((nw, nh), Image.BILINEAR))
-        canvas = np.full((self.imgsz, self.imgsz, 3), 114, np.uint8)
-        px, py = (self.imgsz - nw) // 2, (self.imgsz - nh) // 2
-        canvas[py : py + nh, px : px + nw] = img
-        return canvas, s, (px, py)
-
     def detect_rgb(self, rgb: np.ndarray) -> list[Detection]:
         dets = self._detect_once(rgb)
         if not self.tiles:
@@ -127,7 +129,7 @@ class YoloOnnxDetector(Detector):
         return _merge(dets, self.iou)
 
     def _detect_once(self, rgb: np.ndarray) -> list[Detection]:
-        img, s, (px, py) = self._letterbox(rgb)
+        img, s, (px, py) = letterbox(rgb, self.imgsz)
         x = (img.astype(np.float32) / 255.0).transpose(2, 0, 1)[None]
         out = self.session.run(None, {self.input_name: x})[0][0]  # (4 + nc, N)
         boxes_c, scores_all = out[:4].T, out[4:].T
