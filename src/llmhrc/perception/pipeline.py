@@ -27,6 +27,7 @@ from llmhrc.perception.appliance_model import part_points
 from llmhrc.perception.containers import fit_container
 from llmhrc.perception.detection import Detection, Detector
 from llmhrc.perception.geometry import bar_front, box_size, deproject, robust_depth, surface_point, to_world
+from llmhrc.perception.metrics import iou
 
 APPLIANCE_SUPPORT = TABLE_HEIGHT  # appliances stand on the table: a prior for their height
 
@@ -226,14 +227,6 @@ def _body_radius(cls: str) -> float | None:
     return None
 
 
-def _box_iou(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
-    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = iw * ih
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 def _same_thing(k: Percept, p: Percept) -> bool:
     """Whether the better detection ``k`` and ``p`` are one free object: of one class and closer than
     its radius, or two containers boxed alike (a cut-off bowl was boxed as a storage box too; a
@@ -243,7 +236,7 @@ def _same_thing(k: Percept, p: Percept) -> bool:
         return False
     if k.cls == p.cls and np.linalg.norm(k.position[:2] - p.position[:2]) < min(rk, rp):
         return True
-    return k.cls in CONTAINERS and p.cls in CONTAINERS and _box_iou(k.box, p.box) > SAME_CONTAINER_IOU
+    return k.cls in CONTAINERS and p.cls in CONTAINERS and iou(k.box, p.box) > SAME_CONTAINER_IOU
 
 
 def one_per_place(percepts: list[Percept]) -> list[Percept]:

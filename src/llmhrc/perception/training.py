@@ -56,10 +56,10 @@ def train(
         model = YOLO(MODEL_CONFIG)
         tuning: dict[str, object] = {"pretrained": False}
     else:
-        from llmhrc.perception.onnx_import import model_from_onnx, save_checkpoint
+        from llmhrc.perception.onnx_import import STAT_IMAGES, model_from_onnx, save_checkpoint
 
         images = sorted((data_yaml.parent / "images" / "train").glob("*.jpg"))
-        rebuilt, _ = model_from_onnx(start, images[:: max(1, len(images) // 48)])
+        rebuilt, _ = model_from_onnx(start, images[:: max(1, len(images) // STAT_IMAGES)])
         model = YOLO(str(save_checkpoint(rebuilt, out_dir / "start" / f"{start.stem}.pt")))
         # a fine-tune: a short warm-up from weights that already detect
         tuning = {"pretrained": True, "warmup_epochs": 1.0}

@@ -16,7 +16,6 @@ import mujoco
 import numpy as np
 
 from llmhrc.core.catalog import APPLIANCES, CONTAINERS, GRASPABLES, TABLE_HEIGHT
-from llmhrc.core.geometry import rot_z
 from llmhrc.robot.sim import kitchen
 from llmhrc.robot.sim.world import World
 
@@ -89,18 +88,13 @@ def place_inside(world: World, thing: str, holder: str, rng: np.random.Generator
 def _clear_of_appliances(world: World, xy: np.ndarray, radius: float) -> bool:
     for a in world.spec.appliances:
         g = APPLIANCES[a]
-        local = rot_z(-_yaw(world, a)) @ np.array([*(xy - world.body_pos(a)[:2]), 0.0])
+        local = world.body_mat(a).T @ np.array([*(xy - world.body_pos(a)[:2]), 0.0])
         door_reach = g.door_width if world.spec.door_angles.get(a, 0.0) > 0.05 else 0.0
         if -door_reach - radius - APPLIANCE_CLEARANCE < local[0] < g.depth + radius and abs(local[1]) < (
             g.width / 2 + door_reach + radius + APPLIANCE_CLEARANCE
         ):
             return False
     return True
-
-
-def _yaw(world: World, body: str) -> float:
-    mat = world.body_mat(body)
-    return float(np.arctan2(mat[1, 0], mat[0, 0]))
 
 
 def put_behind(world: World, rng: np.random.Generator, moved: set[str]) -> tuple[str, str] | None:
