@@ -1,6 +1,7 @@
 """Teleoperation: key and message mapping, the recorder's checks and cuts, the driver, the scripted demonstrator."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -89,10 +90,10 @@ def test_a_browser_message_becomes_a_command():
         ("{not json", "not JSON"),
         ("[1, 2]", "must be a JSON object"),
         ('{"vx": 0.1, "speed": 2}', "unknown key"),
-        ('{"vx": "fast"}', "vx must be a finite number"),
-        ('{"vx": true}', "vx must be a finite number"),
-        (json.dumps({"vz": 10 * MAX_LINEAR}), "over the limit"),
-        ('{"wz": 5}', "over the limit"),
+        ('{"vx": "fast"}', "vx (m/s) must be a finite number"),
+        ('{"vx": true}', "vx (m/s) must be a finite number"),
+        (json.dumps({"vz": 10 * MAX_LINEAR}), "is outside"),
+        ('{"wz": 5}', "is outside"),
         ('{"gripper": "squeeze"}', "gripper 'squeeze'"),
         ('{"gripper": 0.5}', "gripper width"),
         ('{"done": "yes"}', "done must be true or false"),
@@ -100,7 +101,7 @@ def test_a_browser_message_becomes_a_command():
     ],
 )
 def test_a_bad_browser_message_is_rejected_saying_what_is_wrong(message, says):
-    with pytest.raises(TeleopMessageError, match=says):
+    with pytest.raises(TeleopMessageError, match=re.escape(says)):
         parse_message(message)
 
 
@@ -217,3 +218,15 @@ def test_the_scripted_demonstrator_opens_the_oven_by_teleoperation():
         demo = result.recorder.demonstration()
     approach, opening = segments(demo, 2)  # cut where the gripper closed on the handle
     assert approach.gripper_command[-1] == 0.0 and approach.duration > 3.0 and opening.duration > 3.0
+
+
+@pytest.mark.parametrize("bad", ["NaN", "true", '"1"'])
+def test_the_joystick_and_the_headset_refuse_a_bad_number_in_the_same_words(bad):
+    from llmhrc.teleop.vr import parse_vr_message
+
+    with pytest.raises(TeleopMessageError) as joystick:
+        parse_message(f'{{"vx": {bad}}}')
+    with pytest.raises(TeleopMessageError) as headset:
+        parse_vr_message(f'{{"trigger": {bad}}}')
+    assert "must be a finite number; got" in str(joystick.value)
+    assert "must be a finite number; got" in str(headset.value)

@@ -273,9 +273,9 @@ def test_a_malformed_plan_edit_is_rejected_before_the_session(client, session):
     assert res.status_code == 422 and session.moved() == []
 
 
-def test_a_teleop_message_over_the_limit_is_400_with_the_parsers_message(client):
+def test_a_teleop_message_out_of_range_is_400_with_the_parsers_message(client):
     res = client.post("/api/teach/teleop", json={"vx": 3.0}, headers=GOOD)
-    assert res.status_code == 400 and "over the limit" in res.json()["detail"]
+    assert res.status_code == 400 and "is outside" in res.json()["detail"]
 
 
 def test_get_plan_gives_the_state_and_the_plan(client):
@@ -314,7 +314,7 @@ def test_teleop_messages_over_the_websocket_reach_the_session(client, session):
         ws.send_text(json.dumps({"type": "teleop", "vx": 0.05, "wz": 0.2}))
         ws.send_text(json.dumps({"type": "teleop", "vx": 9.0}))
         reply = json.loads(ws.receive_text())
-        assert reply["kind"] == "error" and "over the limit" in reply["detail"]
+        assert reply["kind"] == "error" and "is outside" in reply["detail"]
         ws.send_text(json.dumps({"type": "launch"}))
         assert "unknown websocket message type" in json.loads(ws.receive_text())["detail"]
     assert session.calls[0] == ("teleop", ({"vx": 0.05, "wz": 0.2},))

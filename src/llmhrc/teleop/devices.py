@@ -11,7 +11,6 @@ comes with the web UI), a VR headset and controller (``teleop.vr``), and
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import select
@@ -21,8 +20,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
-from llmhrc.core import LlmhrcError, Pose
+from llmhrc.core import Pose
 from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
+from llmhrc.teleop.messages import TeleopMessageError, flag, json_object, number
 
 MAX_LINEAR = 0.25  # m/s: the fastest the hand may be commanded to move
 MAX_ANGULAR = 1.0  # rad/s
@@ -74,10 +74,6 @@ class Teleoperator(Protocol):
     name: str
 
     def command(self, state: TeleopState) -> TeleopCommand: ...
-
-
-class TeleopMessageError(LlmhrcError, ValueError):
-    """A teleoperation message that cannot be used."""
 
 
 # ---------------------------------------------------------------------------- keyboard
@@ -270,50 +266,19 @@ def parse_message(message: str | bytes | Mapping[str, object]) -> TeleopCommand:
         TeleopMessageError: not JSON, not an object, an unknown key, a value of the wrong type or
             out of range; the message says which.
     """
-    if isinstance(message, (str, bytes)):
-        try:
-            data = json.loads(message)
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise TeleopMessageError(
-                f"teleoperation message is not JSON ({e}); send an object like {{'vx': 0.1}}"
-            ) from None
-    else:
-        data = message
-    if not isinstance(data, Mapping):
-        raise TeleopMessageError(f"teleoperation message must be a JSON object; got {type(data).__name__}")
-    unknown = sorted(set(data) - set(MESSAGE_KEYS))
-    if unknown:
-        raise TeleopMessageError(f"unknown key(s) {', '.join(unknown)} in teleoperation message; use {MESSAGE_KEYS}")
-
-    def number(key: str, limit: float, unit: str) -> float:
-        v = data.get(key, 0.0)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise TeleopMessageError(f"{key} must be a finite number ({unit}); got {v!r}")
-        if abs(v) > limit:
-            raise TeleopMessageError(f"{key} = {v:g} {unit} is over the limit of {limit:g} {unit}; send less")
-        return float(v)
-
-    lin = tuple(number(k, MAX_LINEAR, "m/s") for k in ("vx", "vy", "vz"))
-    ang = tuple(number(k, MAX_ANGULAR, "rad/s") for k in ("wx", "wy", "wz"))
+    data = json_object(message, "teleoperation message", MESSAGE_KEYS)
+    lin = tuple(number(data.get(k, 0.0), f"{k} (m/s)", -MAX_LINEAR, MAX_LINEAR) for k in ("vx", "vy", "vz"))
+    ang = tuple(number(data.get(k, 0.0), f"{k} (rad/s)", -MAX_ANGULAR, MAX_ANGULAR) for k in ("wx", "wy", "wz"))
     grip = data.get("gripper")
-    if grip is not None:
-        if isinstance(grip, str):
-            if grip not in GRIPPER_COMMANDS:
-                raise TeleopMessageError(f"gripper {grip!r}: use one of {', '.join(GRIPPER_COMMANDS)}, a width or null")
-        elif isinstance(grip, bool) or not isinstance(grip, (int, float)) or not 0.0 <= grip <= GRIPPER_MAX_WIDTH:
-            raise TeleopMessageError(f"gripper width {grip!r} must be between 0 and {GRIPPER_MAX_WIDTH:g} m")
-        else:
-            grip = float(grip)
-    flags = {}
-    for k in ("mark", "done"):
-        v = data.get(k, False)
-        if not isinstance(v, bool):
-            raise TeleopMessageError(f"{k} must be true or false; got {v!r}")
-        flags[k] = v
+    if isinstance(grip, str):
+        if grip not in GRIPPER_COMMANDS:
+            raise TeleopMessageError(f"gripper {grip!r}: use one of {', '.join(GRIPPER_COMMANDS)}, a width or null")
+    elif grip is not None:
+        grip = number(grip, "gripper width (m)", 0.0, GRIPPER_MAX_WIDTH)
     frame = data.get("frame", "base")
     if frame not in ("base", "world"):
         raise TeleopMessageError(f"frame must be 'base' or 'world'; got {frame!r}")
-    return TeleopCommand(lin, ang, frame, grip, flags["mark"], flags["done"])  # type: ignore[arg-type]
+    return TeleopCommand(lin, ang, frame, grip, flag(data, "mark"), flag(data, "done"))  # type: ignore[arg-type]
 
 
 @dataclass

@@ -21,7 +21,6 @@ squeeze). The head holds where it was.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -31,7 +30,8 @@ import numpy as np
 
 from llmhrc.core.geometry import quat_to_mat, rot_z
 from llmhrc.core.plan import GRIPPER_MAX_WIDTH
-from llmhrc.teleop.devices import STILL, GripperCommand, TeleopCommand, Teleoperator, TeleopMessageError, TeleopState
+from llmhrc.teleop.devices import STILL, GripperCommand, TeleopCommand, Teleoperator, TeleopState
+from llmhrc.teleop.messages import TeleopMessageError, flag, json_object, number
 
 VR_KEYS = ("active", "tracked", "head", "hand", "hand_q", "grip", "trigger", "mark", "done", "scale", "seq")
 HAND_RANGE_M = 5.0  # a controller further than this from the reference space's origin is an error
@@ -67,31 +67,7 @@ def parse_vr_message(message: str | bytes | Mapping[str, object]) -> VRMessage:
         TeleopMessageError: not a JSON object, an unknown key, or a value of the wrong type or out of
             range; the message says which.
     """
-    if isinstance(message, (str, bytes)):
-        try:
-            data = json.loads(message)
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise TeleopMessageError(f"VR message is not JSON ({e})") from None
-    else:
-        data = message
-    if not isinstance(data, Mapping):
-        raise TeleopMessageError(f"a VR message must be a JSON object; got {type(data).__name__}")
-    unknown = sorted(set(data) - set(VR_KEYS))
-    if unknown:
-        raise TeleopMessageError(f"unknown key(s) {', '.join(unknown)} in the VR message; use {VR_KEYS}")
-
-    def flag(key: str) -> bool:
-        v = data.get(key, False)
-        if not isinstance(v, bool):
-            raise TeleopMessageError(f"{key} must be true or false; got {v!r}")
-        return v
-
-    def number(v: object, what: str, lo: float, hi: float) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise TeleopMessageError(f"{what} must be a finite number; got {v!r}")
-        if not lo <= v <= hi:
-            raise TeleopMessageError(f"{what} = {v:g} is outside [{lo:g}, {hi:g}]")
-        return float(v)
+    data = json_object(message, "VR message", VR_KEYS)
 
     def vector(key: str, n: int, limits: list[tuple[float, float]], unit: str) -> tuple[float, ...] | None:
         v = data.get(key)
@@ -111,15 +87,15 @@ def parse_vr_message(message: str | bytes | Mapping[str, object]) -> VRMessage:
     if seq is not None and (isinstance(seq, bool) or not isinstance(seq, int) or seq < 0):
         raise TeleopMessageError(f"seq must be a non-negative integer; got {seq!r}")
     return VRMessage(
-        active=flag("active"),
-        tracked=flag("tracked"),
+        active=flag(data, "active"),
+        tracked=flag(data, "tracked"),
         head=head,  # type: ignore[arg-type]
         hand=hand,  # type: ignore[arg-type]
         hand_q=hand_q,  # type: ignore[arg-type]
-        grip=flag("grip"),
+        grip=flag(data, "grip"),
         trigger=number(data.get("trigger", 0.0), "trigger", 0.0, 1.0),
-        mark=flag("mark"),
-        done=flag("done"),
+        mark=flag(data, "mark"),
+        done=flag(data, "done"),
         scale=None if scale is None else number(scale, "scale", *SCALE_RANGE),
         seq=seq,
     )
