@@ -203,6 +203,38 @@ def test_bridge_killed_mid_motion_is_a_clear_failure_not_a_hang(bridge: Bridge) 
 
 
 @needs_ros
+def test_bridge_killed_mid_teleoperation_ends_the_drive_with_the_reason_not_a_hang(bridge: Bridge) -> None:
+    from llmhrc.robot.ros2.link import RobotLinkError
+    from llmhrc.teleop import TeleopCommand, drive
+
+    class Forward:  # a person pushing the hand forward, for ever
+        name = "forward"
+
+        def command(self, state):
+            return TeleopCommand((0.03, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+    robot, _ = _connect()
+    try:
+        out: list = []
+
+        def teleoperate() -> None:
+            try:
+                drive(robot, Forward(), max_seconds=600.0)
+            except RobotLinkError as e:
+                out.append(e)
+
+        th = threading.Thread(target=teleoperate)
+        th.start()
+        time.sleep(1.0)
+        bridge.kill()
+        th.join(15)
+        assert not th.is_alive(), "teleoperation went on driving a dead robot"
+        assert out and "stopped answering" in str(out[0])
+    finally:
+        robot.close()
+
+
+@needs_ros
 def test_goals_from_many_threads_go_out_on_the_link_thread_and_a_failing_callback_does_not_end_it(
     bridge: Bridge,
 ) -> None:
@@ -417,3 +449,50 @@ def test_llmhrc_teach_over_ros2_learns_and_replays_the_skill(ros_env: dict[str, 
     report = json.loads(lines[-1])
     assert report["taught"] and report["success"], report
     assert report["sequence"][:2] == ["dmp_publish(open_oven_handle)", "dmp_publish(open_oven_handle_ex)"]
+
+
+@needs_ros
+def test_the_stereo_pair_comes_over_ros_only_while_vr_looks_and_both_eyes_differ(bridge: Bridge) -> None:
+    from llmhrc.robot.abilities import StreamsStereo
+    from llmhrc.runtime.stereo_view import StereoView
+
+    robot, world = _connect()
+
+    def sent() -> int:  # stereo pairs the bridge has rendered and published, from its state topic
+        time.sleep(0.3)
+        return int(world._mirror._latest["stereo_sent"])
+
+    try:
+        assert isinstance(robot, StreamsStereo)
+        assert sent() == 0
+        view = StereoView(robot, mono=lambda: None, idle_s=60.0)
+        assert view.stereo and view.jpeg() is None  # nothing rendered yet, and no head camera given
+        pairs: list[tuple[np.ndarray, np.ndarray]] = []
+
+        def keep(left: np.ndarray, right: np.ndarray) -> None:
+            pairs.append((left, right))
+
+        view.touch()  # a VR message: the robot subscribes to the pair
+        robot.on_stereo.append(keep)
+        assert robot.look_at((1.0, 0.5, 0.8)).ok
+        robot.settle(5.0)  # the clock runs (up to 10x real time): pairs at 20 Hz of both clocks
+        deadline = time.monotonic() + 10
+        while (len(pairs) < 3 or view.count < 3) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(pairs) >= 3 and view.count >= 3, (len(pairs), view.count)
+        left, right = pairs[-1]
+        assert left.shape == right.shape == (480, 640, 3)
+        assert float(np.abs(left.astype(int) - right.astype(int)).mean()) > 1.0  # two eyes, not one image twice
+        number, jpeg = view.jpeg()
+        assert number >= 3 and jpeg[:2] == b"\xff\xd8"
+
+        robot.on_stereo.remove(keep)
+        view.detach()  # out of VR: the robot unsubscribes, and the bridge stops rendering the pair
+        assert not robot.link._stereo_subs
+        time.sleep(0.5)  # the bridge looks at its subscribers every 0.2 s
+        n = sent()
+        assert robot.look_at((1.0, -0.5, 0.8)).ok
+        robot.settle(2.0)
+        assert sent() == n
+    finally:
+        robot.close()

@@ -2,15 +2,17 @@
 
 ``llmhrc sim ros2-bridge`` runs this: the MuJoCo kitchen's physics in one thread; joint states and
 odometry at 100 Hz and RGB-D with CameraInfo at 10 Hz (of wall time at most, when faster than real
-time; lower while the clock stands); ``FollowJointTrajectory`` servers for the
+time; lower while the clock stands), and the head's stereo pair at 20 Hz while anyone subscribes to
+it (a person in VR); ``FollowJointTrajectory`` servers for the
 arm, the head and the omni base and a ``GripperCommand`` server, which drive the simulator's joint
 servos as ros2_control's controllers drive a real robot's (a new goal replaces the one running;
 a cancelled goal holds where the joints are). Messages are stamped with simulated time, which
 advances only while a goal runs (in lock-step with the client), up to ``max_speed`` times real time.
 
-The simulator also publishes its whole state (``STATE_TOPIC``, JSON: the task, the seed, qpos and
-the door latches), from which a client rebuilds the same world to check the task's goal and to let
-the scripted demonstrator see the kitchen (``mirror``). A real robot has no such topic.
+The simulator also publishes its whole state (``STATE_TOPIC``, JSON: the task, the seed, qpos, the
+door latches and the stereo pairs sent), from which a client rebuilds the same world to check the
+task's goal and to let the scripted demonstrator see the kitchen (``mirror``). A real robot has no
+such topic.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ REQUEST_TOPIC = "/llmhrc_sim/request"  # JSON {"id", "op": "snapshot" | "restore
 REPLY_TOPIC = "/llmhrc_sim/reply"  # JSON {"id", "ok", "snapshot", "time", "error"}
 SNAPSHOTS_KEPT = 32
 CAMERA_PERIOD = 0.1  # seconds, simulated and wall: RGB-D at 10 Hz
+STEREO_PERIOD = 0.05  # the stereo pair at 20 Hz, only while someone subscribes (a person in VR)
+STEREO_CHECK_S = 0.2  # wall seconds between looks at whether anyone subscribes to the pair
 STATE_PERIOD = 0.02
 STATE_WALL_PERIOD = 0.01
 SYNC_WALL_S = 0.03  # wall seconds after a goal arrives at real time: the rest of its batch arrives
@@ -140,6 +144,10 @@ class SimBridge:
             "info": n.create_publisher(CameraInfo, m.name(m.camera_info), qos),
             "state": n.create_publisher(String, STATE_TOPIC, QoSProfile(depth=1, reliability=rel)),
         }
+        if m.stereo_left and m.stereo_right:
+            for key, name in (("stereo_l", m.stereo_left), ("stereo_r", m.stereo_right)):
+                self._pub[key] = n.create_publisher(Image, m.name(name), QoSProfile(depth=2, reliability=rel))
+        self.stereo_sent = 0  # stereo pairs published
         ctl = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._pub["reply"] = n.create_publisher(String, REPLY_TOPIC, ctl)
         n.create_subscription(String, REQUEST_TOPIC, self._on_request, ctl)
@@ -372,6 +380,8 @@ class SimBridge:
         robot = self.robot
         last_cam = last_cam_wall = last_state = -1e9
         last_joints = last_joints_wall = last_state_wall = -1e9
+        last_stereo = last_stereo_wall = checked_stereo = -1e9
+        stereo_wanted = False
         wall0, sim0, was_busy = time.monotonic(), robot.time, False
         try:
             while not self._stop.is_set():
@@ -402,6 +412,17 @@ class SimBridge:
                 if cam:
                     self._publish_camera(t, render=t != last_cam)
                     last_cam, last_cam_wall = t, now
+                if "stereo_l" in self._pub and now - checked_stereo >= STEREO_CHECK_S:
+                    stereo_wanted, checked_stereo = self._stereo_watched(), now
+                    if not stereo_wanted:
+                        last_stereo = -1e9  # a new watcher gets a pair at once, even while the clock stands
+                if busy:
+                    stereo = now - last_stereo_wall >= STEREO_PERIOD and t - last_stereo >= STEREO_PERIOD - 1e-9
+                else:
+                    stereo = t != last_stereo  # the clock stands: the pair does not change
+                if stereo_wanted and stereo:
+                    self._publish_stereo(t)
+                    last_stereo, last_stereo_wall = t, now
                 if not busy:
                     time.sleep(0.001)
                     was_busy = False
@@ -473,6 +494,20 @@ class SimBridge:
         self.frames.append((t, time.monotonic()))
         del self.frames[:-10000]
 
+    def _stereo_watched(self) -> bool:
+        return all(self._pub[k].get_subscription_count() > 0 for k in ("stereo_l", "stereo_r"))
+
+    def _publish_stereo(self, t: float) -> None:
+        """Render and publish the head's stereo pair at ``t``."""
+        frames = ("head_l_stereo_camera_frame", "head_r_stereo_camera_frame")
+        for key, arr, frame_id in zip(("stereo_l", "stereo_r"), self.robot.stereo_frames(), frames):
+            img = self._msgs["Image"]()
+            img.header.frame_id = frame_id
+            fill_image(img, arr)
+            set_stamp(img.header.stamp, t)
+            self._pub[key].publish(img)
+        self.stereo_sent += 1
+
     def _publish_world(self, t: float) -> None:
         w = self.robot.world
         msg = self._msgs["String"]()
@@ -484,6 +519,7 @@ class SimBridge:
                 "epoch": self._epoch,
                 "qpos": [round(float(v), 7) for v in w.data.qpos],
                 "latches": {k: [v.latched, v.popped] for k, v in w.latches.items()},
+                "stereo_sent": self.stereo_sent,
             }
         )
         self._pub["state"].publish(msg)

@@ -22,6 +22,7 @@ from llmhrc.robot.ros2.mapping import Ros2Mapping
 log = logging.getLogger(__name__)
 
 HISTORY = 400  # joint states kept (4 s at 100 Hz) to find the joints at an image's stamp
+STEREO_SYNC_S = 0.01  # a left and a right image this close in stamp are one pair
 
 
 class RobotLinkError(LlmhrcError):
@@ -92,6 +93,10 @@ class Ros2Link:
         self._depth: deque[Image] = deque(maxlen=4)
         self._K: np.ndarray | None = None
         self._image_error = ""
+        self._img_qos = None
+        self._stereo_subs: list[Any] = []
+        self._stereo_last: list[Image | None] = [None, None]  # left, right: the newest not yet paired
+        self._on_stereo: Callable[[np.ndarray, np.ndarray], None] | None = None
         self.on_joints: list[Callable[[JointSample], None]] = []
         self.on_image: list[Callable[[bool, float, float], None]] = []  # (is RGB, stamp, arrival)
         self.ctx = Context()
@@ -101,7 +106,7 @@ class Ros2Link:
             group = ReentrantCallbackGroup()
             reliability = ReliabilityPolicy.RELIABLE if m.reliable else ReliabilityPolicy.BEST_EFFORT
             qos = QoSProfile(depth=10, reliability=reliability, history=HistoryPolicy.KEEP_LAST)
-            img_qos = QoSProfile(depth=2, reliability=reliability, history=HistoryPolicy.KEEP_LAST)
+            img_qos = self._img_qos = QoSProfile(depth=2, reliability=reliability, history=HistoryPolicy.KEEP_LAST)
             n = self.node
             n.create_subscription(JointState, m.name(m.joint_states), self._on_joints, qos, callback_group=group)
             n.create_subscription(Odometry, m.name(m.odom), self._on_odom, qos, callback_group=group)
@@ -215,6 +220,56 @@ class Ros2Link:
             into.append(Image(stamp, now, arr))
         for cb in self.on_image:
             cb(into is self._rgb, stamp, now)
+
+    @property
+    def has_stereo(self) -> bool:
+        """The mapping names a stereo pair."""
+        return bool(self.mapping.stereo_left and self.mapping.stereo_right)
+
+    def watch_stereo(self, on_pair: Callable[[np.ndarray, np.ndarray], None] | None) -> None:
+        """Call ``on_pair`` (on the link's thread) with each stereo pair of one stamp; None stops.
+
+        The pair is subscribed only while watched: two colour images at the camera's rate are more
+        than the rest of the robot's topics together.
+        """
+        from sensor_msgs.msg import Image as ImageMsg
+
+        m = self.mapping
+
+        def change() -> None:
+            self._on_stereo = on_pair
+            if on_pair is None:
+                for sub in self._stereo_subs:
+                    self.node.destroy_subscription(sub)
+                self._stereo_subs = []
+                self._stereo_last = [None, None]
+            elif not self._stereo_subs:
+                self._stereo_subs = [
+                    self.node.create_subscription(
+                        ImageMsg, m.name(name), lambda msg, i=i: self._on_stereo_image(msg, i), self._img_qos
+                    )
+                    for i, name in enumerate((m.stereo_left, m.stereo_right))
+                ]
+
+        if not self.has_stereo:
+            raise RobotLinkError("[robot.ros2] names no stereo pair (stereo_left and stereo_right)")
+        self._on_executor(change)
+
+    def _on_stereo_image(self, msg: Any, side: int) -> None:  # on the executor's thread
+        try:
+            img = Image(stamp_seconds(msg.header.stamp), time.monotonic(), image_array(msg))
+        except MessageError as e:
+            self._image_error = f"{msg.header.frame_id or 'stereo camera'}: {e}"
+            return
+        other = self._stereo_last[1 - side]
+        if other is not None and abs(other.stamp - img.stamp) <= STEREO_SYNC_S:
+            self._stereo_last = [None, None]
+            left, right = (img, other) if side == 0 else (other, img)
+            cb = self._on_stereo
+            if cb is not None:
+                cb(left.array, right.array)
+        else:
+            self._stereo_last[side] = img
 
     def joints(self) -> JointSample:
         with self._lock:

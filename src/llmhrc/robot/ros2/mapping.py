@@ -48,6 +48,9 @@ class Ros2Mapping:
         odom: ``nav_msgs/Odometry`` in: the base's pose in the world (the map) frame.
         rgb, depth, camera_info: the head camera (``sensor_msgs/Image`` rgb8/bgr8, depth 32FC1 in
             metres or 16UC1 in millimetres, registered to the colour image).
+        stereo_left, stereo_right: the head's stereo pair (``sensor_msgs/Image``), what a person in VR
+            sees; subscribed only while someone is in VR. Empty: the robot has none, and both eyes
+            see the head camera.
         arm_action, head_action, base_action: ``control_msgs/action/FollowJointTrajectory`` servers.
         gripper_action: ``control_msgs/action/GripperCommand``; position is the finger gap in metres
             times ``gripper_scale``.
@@ -69,6 +72,8 @@ class Ros2Mapping:
     rgb: str = "head_rgbd_sensor/rgb/image_rect_color"
     depth: str = "head_rgbd_sensor/depth_registered/image_rect_raw"
     camera_info: str = "head_rgbd_sensor/rgb/camera_info"
+    stereo_left: str = "head_l_stereo_camera/image_rect_color"
+    stereo_right: str = "head_r_stereo_camera/image_rect_color"
     arm_action: str = "arm_trajectory_controller/follow_joint_trajectory"
     head_action: str = "head_trajectory_controller/follow_joint_trajectory"
     base_action: str = "omni_base_controller/follow_joint_trajectory"

@@ -64,6 +64,30 @@ class _HeadModel:
         return self.camera.pose(d)
 
 
+class _StereoListeners(list):
+    """``on_stereo`` of a robot with a stereo pair: the link subscribes to the pair while it is not
+    empty (``StereoView`` appends and removes; nothing else changes it)."""
+
+    def __init__(self, link: Ros2Link) -> None:
+        super().__init__()
+        self._link = link
+
+    def _deliver(self, left: np.ndarray, right: np.ndarray) -> None:
+        for cb in list(self):
+            cb(left, right)
+
+    def append(self, cb: Callable[[np.ndarray, np.ndarray], None]) -> None:
+        super().append(cb)
+        if len(self) == 1:
+            self._link.watch_stereo(self._deliver)
+
+    def remove(self, cb: Callable[[np.ndarray, np.ndarray], None]) -> None:
+        super().remove(cb)
+        if not self:
+            with contextlib.suppress(RobotLinkError):  # the link closed: nothing to unsubscribe
+                self._link.watch_stereo(None)
+
+
 class Ros2Robot(HsrMotions):
     """The HSR (or a robot mapped onto it, see ``mapping``) over ROS 2.
 
@@ -98,6 +122,8 @@ class Ros2Robot(HsrMotions):
         self.on_tick: list[Callable[[], None]] = []
         self.on_frame: list[Callable[[CameraFrame], None]] = []
         self.on_close: list[Callable[[], None]] = []  # after the link is closed (e.g. stop a bridge)
+        if self.link.has_stereo:  # robot.abilities.StreamsStereo only where the mapping names the pair
+            self.on_stereo = _StereoListeners(self.link)
         self._active: list[Any] = []  # goal handles in flight
         self._active_lock = threading.Lock()
         self._yaw = self.link.odom()[3]
@@ -413,10 +439,18 @@ class Ros2Robot(HsrMotions):
         return failed
 
     def _servo_to(self, q_cmd: np.ndarray, dq: np.ndarray, duration: float) -> None:
-        """Send the step as the controllers' new goal (it replaces the last) and wait until it is played."""
+        """Send the step as the controllers' new goal (it replaces the last) and wait until it is played.
+
+        Raises:
+            RobotLinkError: the robot stopped answering (teleoperation must not go on driving a robot
+                whose clock no longer moves).
+        """
         if self.stop_event.is_set():
             self._hold_still()
             return
+        lost = self.link.alive()
+        if lost:
+            raise RobotLinkError(lost)
         q = q_cmd + dq
         goals: dict[str, list] = {"arm": [(duration, q[3:])]}
         if np.max(np.abs(dq[:3])) > 1e-6:
@@ -427,14 +461,19 @@ class Ros2Robot(HsrMotions):
             handles = self._send(goals)
         except RobotLinkError:
             self._hold_still()
+            if self.link.alive():
+                raise
             return
         self._q_cmd = q
         waits = [self.link.result_future(h)[1] for h in handles.values()]
         wall_end = time.monotonic() + duration * 20.0 + self.mapping.stale_s
         while not all(w.is_set() for w in waits) and time.monotonic() < wall_end:
-            if self.stop_event.is_set() or self.link.alive():
+            if self.stop_event.is_set():
                 self._hold_still()
                 return
+            lost = self.link.alive()
+            if lost:
+                raise RobotLinkError(lost)
             self._tick()
             time.sleep(POLL_S)
 
