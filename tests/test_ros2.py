@@ -486,6 +486,14 @@ def test_the_stereo_pair_comes_over_ros_only_while_vr_looks_and_both_eyes_differ
         number, jpeg = view.jpeg()
         assert number >= 3 and jpeg[:2] == b"\xff\xd8"
 
+        # at a pause the headset still turns the head (robot.abilities.StepsWhileHeld): a head goal
+        pan, tilt = np.radians(30.0), np.radians(-20.0)
+        robot.step_held((pan, tilt))
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and max(abs(a - b) for a, b in zip(robot._head(), (pan, tilt))) > 0.02:
+            time.sleep(0.05)
+        assert np.allclose(robot._head(), (pan, tilt), atol=0.035)
+
         robot.on_stereo.remove(keep)
         view.detach()  # out of VR: the robot unsubscribes, and the bridge stops rendering the pair
         assert not robot.link._stereo_subs

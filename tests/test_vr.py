@@ -215,6 +215,50 @@ def test_a_headset_drives_the_simulated_hand_and_head_through_the_driver():
         assert math.degrees(pan) == pytest.approx(30.0, abs=2.0) and math.degrees(tilt) == pytest.approx(-20.0, abs=2.0)
 
 
+def test_at_a_pause_mid_motion_the_headset_still_turns_the_head_and_sees_while_the_rest_holds():
+    import threading
+
+    from llmhrc.runtime.control import RunControl
+
+    with SimHSR(TASKS["open_oven"].scene_spec(0)) as robot:
+        control = RunControl(realtime=1.0)  # as a person watches
+        control.attach(robot)
+        view = StereoView(robot, lambda: None, idle_s=60.0)
+        control.while_held.append(view.step_while_held)
+        base, lift = robot.viewpoint()
+        out: list = []  # the lift 25 cm up: a motion long enough to pause in the middle of
+
+        def move() -> None:  # on its own thread, as the session's worker: it renders, so it closes
+            out.append(robot.move_viewpoint(base, lift + 0.25))
+            robot.close()
+
+        th = threading.Thread(target=move)
+        th.start()
+        time.sleep(0.2)
+        control.pause()
+        assert control.wait_held(5.0)
+        assert th.is_alive()  # held mid-motion
+        held_q, held_t = robot.q(), robot.time
+        time.sleep(0.3)
+        assert robot.time == held_t  # nobody in VR: the pause stands exactly still
+
+        pan, tilt = math.radians(30.0), math.radians(-20.0)
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:  # a headset's messages at 30 Hz
+            view.touch((pan, tilt))
+            time.sleep(1 / 30)
+        assert math.degrees(robot.world.joint("head_pan")) == pytest.approx(30.0, abs=2.0)
+        assert math.degrees(robot.world.joint("head_tilt")) == pytest.approx(-20.0, abs=2.0)
+        assert view.count >= 10  # the pair is still rendered for the eyes
+        assert np.abs(robot.q() - held_q).max() < 2e-3  # base and arm hold
+        assert robot.time > held_t
+
+        control.resume()
+        th.join(30)
+        assert out and out[0].ok
+        assert robot.viewpoint()[1] == pytest.approx(lift + 0.25, abs=0.01)  # finished where it was going
+
+
 def test_serve_https_makes_a_self_signed_certificate_once_that_a_client_can_verify(tmp_path, monkeypatch):
     import ssl
     import threading

@@ -237,6 +237,45 @@ def test_a_person_in_vr_turns_the_head_moves_the_hand_with_the_clutch_and_closes
     assert not tab.errors, tab.errors
 
 
+def test_at_a_pause_the_headset_still_turns_the_robots_head_and_both_eyes_see_while_the_arm_holds(tab, tmp_path):
+    page = _with_headset(tab.page)
+    with _serve("warm_up_apple", tmp_path / "served") as (url, session):
+        state = page.locator("#state")
+        page.goto(f"{url}/?token={TOKEN}")
+        expect(page.locator("#conn")).to_have_text("live")
+        session.control.realtime = 1.0  # a person watching: the run is still going when they pause it
+        page.fill("#chat-input", "warm up the apple")
+        page.press("#chat-input", "Enter")
+        expect(state).to_have_attribute("data-state", "review", timeout=RUN_TIMEOUT_MS)
+        page.click("#btn-approve")
+        expect(state).to_have_attribute("data-state", "running", timeout=RUN_TIMEOUT_MS)
+        time.sleep(1.0)
+        page.click("#btn-pause")
+        expect(state).to_have_attribute("data-state", "paused", timeout=20_000)
+        robot = session.robot
+        assert session.control.wait_held(10.0)
+        q_held, t_held = robot.q(), robot.time
+
+        _enter_vr(page)
+        _wait_until(page, "vr.session !== null && vr.images > 0", 30.0)
+        page.evaluate(
+            "(() => { const q = IWER.eulerToQuat({ yaw: 30, pitch: -20, roll: 0 }); "
+            "xrdev.quaternion.set(q.x, q.y, q.z, q.w); })()"
+        )
+        _frames(page, 10)
+        _head_at(session, 30.0, -20.0)
+        _wait_until(page, "vr.lastFrame > 0", 15.0)  # the stereo pair, rendered at the pause, on the texture
+        assert robot.time > t_held and np.abs(robot.q() - q_held).max() < 2e-3  # the arm and base hold
+        assert session.status().state == "paused"
+        page.evaluate("vr.session.end()")
+        _wait_until(page, "vr.session === null", 10.0)
+        session.control.realtime = 0.0  # the rest as fast as the machine can
+        page.click("#btn-resume")
+        expect(state).to_have_attribute("data-state", re.compile("^(done|needs_help|failed)$"), timeout=RUN_TIMEOUT_MS)
+        assert state.get_attribute("data-state") == "done" and session.status().success  # it went on as planned
+    assert not tab.errors, tab.errors
+
+
 def _replay(page, session, demo: str, seed: int) -> None:
     """A person's whole demonstration through the emulated controller: the scripted demonstrator says
     where the hand should go; the controller is moved there (grip held), its trigger pulled to grasp,

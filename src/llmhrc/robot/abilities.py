@@ -139,6 +139,13 @@ class StreamsStereo(Protocol):
 
 
 @runtime_checkable
+class StepsWhileHeld(Protocol):
+    """Goes on while a pause holds it: the head turns (a person in VR looks around), the rest holds."""
+
+    def step_held(self, head: tuple[float, float] | None = None) -> None: ...
+
+
+@runtime_checkable
 class Snapshots(Protocol):
     """Saves its whole state and goes back to it (a simulator can; teaching restarts a sub-task from it)."""
 

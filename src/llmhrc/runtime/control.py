@@ -12,10 +12,14 @@ latches: the robot refuses every motion until ``reset``.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
+from collections.abc import Callable
 
 from llmhrc.robot.abilities import Stoppable
+
+log = logging.getLogger(__name__)
 
 
 class StoppedError(Exception):
@@ -44,6 +48,8 @@ class RunControl:
         self._robot: Stoppable | None = None
         self._pace: tuple[float, float] | None = None  # (wall, sim) at the last pacing anchor
         self._holding = threading.Event()  # set while the robot's loop or the run waits in a pause
+        # called every poll on the thread that waits in a pause (e.g. a person in VR looks around)
+        self.while_held: list[Callable[[], None]] = []
 
     # -- wiring ---------------------------------------------------------------------------------
 
@@ -74,7 +80,11 @@ class RunControl:
         self._holding.set()
         try:
             while not self._running.wait(poll):
-                pass
+                for cb in list(self.while_held):
+                    try:
+                        cb()
+                    except Exception:  # the pause must hold whatever a hook does
+                        log.exception("a pause hook failed; the robot still holds")
         finally:
             self._holding.clear()
 

@@ -15,6 +15,7 @@ plans and, with the scripted demonstrator, teaches where the library falls short
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -134,6 +135,7 @@ class Session:
         if isinstance(self.robot, StreamsFrames):
             self.robot.on_frame.append(self._on_frame)
         self.stereo = StereoView(self.robot, lambda: self._frame)  # a person in VR: what they see
+        self.control.while_held.append(self.stereo.step_while_held)  # and where they look at a pause
         self._planner = planner
         self._owns_backend = planner is None
         self.runs_dir = cfg.runs_dir or data_home() / "runs"
@@ -405,7 +407,8 @@ class Session:
         driving = vr is not None and self.state in (State.TEACHING, State.PAUSED)
         msg = vr.feed(message) if driving and vr is not None else parse_vr_message(message)
         if msg.active:
-            self.stereo.touch()
+            look = msg.head if msg.tracked else None
+            self.stereo.touch(None if look is None else (math.radians(look[0]), math.radians(look[1])))
         return {"driving": driving, "frame": self.stereo.count}
 
     def teleop_lost(self, why: str = "the browser disconnected") -> None:

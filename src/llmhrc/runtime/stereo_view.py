@@ -4,6 +4,10 @@ The page's VR messages keep the view ``touch``-ed; the first attaches to the rob
 (``robot.abilities.StreamsStereo``) and the view lets go once none has come for ``idle_s``, so the
 pair is rendered only while someone is in VR. A robot without a stereo pair shows its head camera
 to both eyes (``mono``).
+
+At a pause the robot's control loop waits (``RunControl``); ``step_while_held`` is the pause's hook:
+while a person is in VR the held robot goes on (``StepsWhileHeld``), so their head still turns the
+robot's and the pair is still rendered, and nothing else moves.
 """
 
 from __future__ import annotations
@@ -14,10 +18,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from llmhrc.robot.abilities import StreamsStereo
+from llmhrc.robot.abilities import StepsWhileHeld, StreamsStereo
 from llmhrc.runtime.session_views import jpeg
 
 IDLE_S = 2.0
+HEAD_FRESH_S = 0.5  # a head pose older than this (a lost headset or websocket) turns nothing
+HELD_DT = 0.01  # seconds per held control step (the robot's control step)
+MAX_HELD_STEPS = 5  # held steps per call at most, when the pause's thread was slow to call
 QUALITY = 70  # JPEG: a 1280 x 480 pair encodes and decodes in a few ms
 
 
@@ -34,6 +41,9 @@ class StereoView:
         self._jpeg: tuple[int, bytes] | None = None
         self._seen = -float("inf")
         self._watch: threading.Timer | None = None
+        self._held = robot if isinstance(robot, StepsWhileHeld) else None
+        self._head: tuple[float, float] | None = None  # radians, from the latest VR message
+        self._held_at: float | None = None  # time.monotonic() of the last held step
 
     @property
     def stereo(self) -> bool:
@@ -49,9 +59,11 @@ class StereoView:
     def count(self) -> int:
         return self._count
 
-    def touch(self) -> None:
-        """A person is in VR now: render the pair (from the robot's next control step on)."""
+    def touch(self, head: tuple[float, float] | None = None) -> None:
+        """A person is in VR now: render the pair (from the robot's next control step on); ``head``
+        (pan, tilt in radians, None: not tracked) is where they look, for ``step_while_held``."""
         self._seen = time.monotonic()
+        self._head = head
         robot = self._robot
         if robot is None or self.attached:
             return
@@ -59,6 +71,19 @@ class StereoView:
             self._pair, self._count, self._jpeg = None, 0, None
         robot.on_stereo.append(self._on_pair)
         self._arm_watch()
+
+    def step_while_held(self) -> None:
+        """The pause's hook (``RunControl.while_held``, on the thread that waits): while someone is in
+        VR, step the held robot by the wall time since the last call, the head towards where they look."""
+        now = time.monotonic()
+        robot, last = self._held, self._held_at
+        if robot is None or now - self._seen > HEAD_FRESH_S:
+            self._held_at = None  # nobody in VR: the paused robot stays exactly as it is
+            return
+        self._held_at = now
+        steps = 1 if last is None else min(MAX_HELD_STEPS, max(1, round((now - last) / HELD_DT)))
+        for _ in range(steps):
+            robot.step_held(self._head)
 
     def detach(self) -> None:
         robot = self._robot

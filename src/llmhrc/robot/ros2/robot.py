@@ -39,6 +39,8 @@ GRASP_LOST_S = 0.15
 EMPTY_GRIP = 0.004  # metres: fingers closed this far hold nothing
 FRAME_WAIT_S = 3.0  # wall seconds camera_frame waits for an image taken after the call
 LIVE_VIEW_HZ = 5.0
+HEAD_HOLD_S = 0.3  # seconds a head goal without a wait holds its end
+HELD_HEAD_STEP = 0.005  # radians: while paused, a new head goal once the wanted head moved this much
 
 
 class _HeadModel:
@@ -132,6 +134,7 @@ class Ros2Robot(HsrMotions):
         self._last_view = 0.0
         self._last_tick = 0.0
         self._paused = False
+        self._held_head: tuple[float, float] | None = None
         self._tick_since: float | None = None
         self._closed = threading.Event()
         threading.Thread(target=self._watch, name="ros2-pause-watch", daemon=True).start()
@@ -264,6 +267,7 @@ class Ros2Robot(HsrMotions):
             return
         self._last_tick = now
         self._paused = False
+        self._held_head = None
         if self.on_tick:
             self._tick_since = now
             try:
@@ -496,7 +500,18 @@ class Ros2Robot(HsrMotions):
     def _command_head(self, pan: float, tilt: float) -> None:
         target = np.array([pan, tilt])
         dur = max(4 * CONTROL_DT, float(np.max(np.abs(target - np.array(self._head())))) / 1.0)
-        self._send({"head": [(dur, target)]})  # replaces the head's last goal; nothing waits for it
+        # replaces the head's last goal; nothing waits for it. The end is held a while, so that a robot
+        # whose clock runs only while a goal does (the bridge) lets the head settle there too
+        self._send({"head": [(dur, target), (dur + HEAD_HOLD_S, target)]})
+
+    def step_held(self, head: tuple[float, float] | None = None) -> None:
+        """While a pause holds the robot (``robot.abilities.StepsWhileHeld``): turn the head towards
+        ``head`` (a head goal when it moved by over ``HELD_HEAD_STEP``); the controllers hold the rest."""
+        if head is None or (
+            self._held_head is not None and max(abs(a - b) for a, b in zip(head, self._held_head)) < HELD_HEAD_STEP
+        ):
+            return
+        self._held_head = self.point_head(*head)
 
     # ------------------------------------------------------------------ the gripper
 

@@ -94,6 +94,7 @@ class SimHSR(HsrMotions):
         # the stereo pair, rendered only while someone listens (a person in VR)
         self.on_stereo: list[Callable[[np.ndarray, np.ndarray], None]] = []
         self._stereo: StereoCamera | None = None
+        self._held_q: np.ndarray | None = None  # where ``step_held`` holds the arm and base
         self._stereo_every = max(1, round(1.0 / (self.config.stereo_hz * CONTROL_DT)))
         self._tick = 0
         self.gaze: np.ndarray | None = None  # world point the head keeps looking at while moving
@@ -177,6 +178,7 @@ class SimHSR(HsrMotions):
         self.stop_event.set()
 
     def _advance(self) -> None:
+        self._held_q = None
         if self.stop_event.is_set() and self._stop_seen is None:
             self._observe_stop()
         if self.gaze is not None:
@@ -189,10 +191,32 @@ class SimHSR(HsrMotions):
             frame = self.camera_frame()
             for cb in self.on_frame:
                 cb(frame)
+        self._stream_stereo()
+
+    def _stream_stereo(self) -> None:
         if self.on_stereo and self._tick % self._stereo_every == 0:
             left, right = self.stereo_frames()
             for scb in self.on_stereo:
                 scb(left, right)
+
+    def step_held(self, head: tuple[float, float] | None = None) -> None:
+        """One control step while a pause holds the robot (``robot.abilities.StepsWhileHeld``).
+
+        The arm and the base hold where they were measured at the first held step (as a real
+        robot's controllers hold when its goals are cancelled); the head turns towards ``head``
+        (pan, tilt in radians, clipped to its limits) if given; the physics and the stereo pair go
+        on, and ``on_tick`` is not called (the pause waits there). A motion the pause interrupted
+        goes on along its path at the next ``_advance``.
+        """
+        if self._held_q is None:
+            self._held_q = self.q()
+            self._set_arm_targets(self._held_q)
+        if head is not None:
+            pj, tj = hsr_model.JOINTS["head_pan"], hsr_model.JOINTS["head_tilt"]
+            self._command_head(float(np.clip(head[0], pj.lower, pj.upper)), float(np.clip(head[1], tj.lower, tj.upper)))
+        self.world.step(STEPS_PER_TICK)
+        self._tick += 1
+        self._stream_stereo()
 
     def settle(self, seconds: float) -> None:
         for _ in range(round(seconds / CONTROL_DT)):
