@@ -230,3 +230,19 @@ def test_the_joystick_and_the_headset_refuse_a_bad_number_in_the_same_words(bad)
         parse_vr_message(f'{{"trigger": {bad}}}')
     assert "must be a finite number; got" in str(joystick.value)
     assert "must be a finite number; got" in str(headset.value)
+
+
+def test_a_teleoperated_hand_held_still_or_moved_back_and_forth_does_not_drift_the_body():
+    """The servo IK takes the smallest joint motion: no creep of the base or arm in the null space."""
+    with SimHSR(TASKS["open_oven"].scene_spec(0)) as robot:
+        pose = robot.commanded_pose()
+        q0 = robot.q().copy()
+        for _ in range(250):  # the controller held still: 10 s of robot time
+            robot.servo(pose, 0.04)
+        assert np.abs(robot.q() - q0).max() < 1e-3
+        for _ in range(3):  # 10 cm forward and back, three times
+            for s in [*np.linspace(0, 0.1, 25), *np.linspace(0.1, 0, 25)]:
+                robot.servo(Pose.from_matrix(pose.p + np.array([s, 0.0, 0.0]), pose.rotation), 0.04)
+        assert np.linalg.norm(robot.commanded_pose().p - pose.p) < 1e-3
+        robot.settle(1.0)  # the servos catch up with the last command
+        assert np.abs(robot.q() - q0).max() < 3e-3

@@ -52,6 +52,7 @@ class WholeBodyIK:
         q0: np.ndarray,
         *,
         base_target: np.ndarray | None = None,
+        arm_posture: np.ndarray | None = None,
         max_iters: int = 60,
         pos_tol: float = 0.002,
         rot_tol: float = 0.02,
@@ -59,6 +60,7 @@ class WholeBodyIK:
         """Iterate differential IK from ``q0`` towards ``target``.
 
         ``base_target`` (x, y, yaw) is where the posture task pulls the base; default: stay.
+        ``arm_posture`` (the five arm joints) is where it pulls the arm; default: the home posture.
         """
         q0 = np.asarray(q0, dtype=float)
         lo, hi = self.model.jnt_range[:, 0], self.model.jnt_range[:, 1]
@@ -68,6 +70,8 @@ class WholeBodyIK:
         self.configuration.update(q)
         posture_target = self._home.copy()
         posture_target[:3] = q0[:3] if base_target is None else base_target
+        if arm_posture is not None:
+            posture_target[3:] = arm_posture
         self.posture.set_target(posture_target)
         self.frame.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation), target.p))
         dt = 0.1

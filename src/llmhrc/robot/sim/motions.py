@@ -275,12 +275,14 @@ class HsrMotions:
         target = Pose.from_matrix(p, pose.rotation)
         saved = self.ik.posture.cost.copy()
         self.ik.posture.cost[:3] = [base_cost, base_cost, base_cost * 0.5]
-        # the smallest joint motion that moves the hand: a pull towards the IK's home posture would
-        # reconfigure the arm, and the velocity-limited step of that leaves the commanded pose
+        # the smallest joint motion that moves the hand: the posture pulls towards where the joints
+        # are, not the IK's home posture. A pull home would reconfigure the arm (the velocity-limited
+        # step of that leaves the commanded pose) and, with the hand held still, drift the body in
+        # the null space: the base crept 4 cm and the wrist turned 6 degrees in 12 s of holding
         self.ik.posture.cost[3:] *= SERVO_POSTURE_SCALE
         q_cmd = self._q_command()
         try:
-            sol = self.ik.solve(target, q_cmd, max_iters=SERVO_IK_ITERS)
+            sol = self.ik.solve(target, q_cmd, arm_posture=q_cmd[3:], max_iters=SERVO_IK_ITERS)
         finally:
             self.ik.posture.cost[:] = saved
         dq = sol.q - q_cmd
