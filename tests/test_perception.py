@@ -415,3 +415,29 @@ def test_one_free_object_per_place_in_a_frame():
     # two cups side by side, touching: two cups
     cups = [_free("cup", (1.1, 0.0), 0.9), _free("cup", (1.1, 0.069), 0.8)]
     assert one_per_place(cups) == cups
+
+
+def test_the_door_search_is_answered_again_for_the_same_views_and_pose_and_afresh_for_others():
+    from llmhrc.perception import appliance_fit
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.perceive import ScanPerceiver
+
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        perceiver = ScanPerceiver(make_detector("yolo"))
+        perceiver.scene(robot)
+    mw = perceiver.known["microwave"]
+    views, pose = tuple(mw.body.views), mw.body.fits[0].pose
+    searched = []
+    real = appliance_fit._door_search
+    appliance_fit._DOOR_MEMO.clear()
+    try:
+        appliance_fit._door_search = lambda *a: searched.append(1) or real(*a)
+        first = appliance_fit.door_for("microwave", views, pose)
+        assert appliance_fit.door_for("microwave", list(views), pose.copy()) == first and len(searched) == 1
+        copies = tuple(replace(v) for v in views)  # equal views, other objects: searched again
+        assert appliance_fit.door_for("microwave", copies, pose) == first and len(searched) == 2
+        moved = pose + np.array([0.05, 0.0, 0.0, 0.0])
+        assert appliance_fit.door_for("microwave", views, moved)[1] > first[1] and len(searched) == 3
+    finally:
+        appliance_fit._door_search = real
+    assert abs(first[0]) < 0.1  # the door is shut

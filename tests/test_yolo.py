@@ -74,3 +74,32 @@ def test_a_bottle_inside_the_storage_box_is_detected(seed):
     bottles = [p for p in scene.values() if p.cls == "bottle"]
     inside = [p for p in bottles if np.linalg.norm(p.position[:2] - box_at[:2]) < c.radius_y]
     assert len(inside) == 1
+
+
+def test_the_first_scan_is_tiled_and_a_sub_tasks_rescan_runs_one_inference_a_frame():
+    from llmhrc.robot.sim.tasks import TASKS
+    from llmhrc.runtime.perceive import ScanPerceiver
+
+    tiled = make_detector("yolo", tiles=True)
+    runs = []
+
+    class Counting:  # the onnxruntime session, counted
+        def __init__(self, session):
+            self.session = session
+
+        def run(self, *args, **kwargs):
+            runs.append(1)
+            return self.session.run(*args, **kwargs)
+
+    tiled.session = Counting(tiled.session)
+    perceiver = ScanPerceiver(tiled)
+    with SimHSR(TASKS["warm_up_apple"].scene_spec(0)) as robot:
+        first = perceiver.scene(robot)
+        frames = len(perceiver.last.frames)
+        assert len(runs) == 10 * frames and "apple" in first
+        runs.clear()
+        again = perceiver.scene(robot, focus=["apple"])
+        assert len(runs) == len(perceiver.last.frames) >= 1  # no tiles: objects found before are kept
+        assert set(again.names()) == set(first.names())
+        assert np.linalg.norm(np.subtract(again.get("apple").p, first.get("apple").p)) < 0.02
+    assert tiled.tiles and tiled.for_rescan() is tiled.for_rescan() and not tiled.for_rescan().tiles

@@ -3,6 +3,8 @@ rays seen through, over one or several views."""
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 
@@ -22,6 +24,8 @@ SEEN_SAMPLE = 100
 DOOR_PRIOR = 0.2
 FINE_POINTS = 250  # points per view in the last steps of a fit
 MAX_STARTS = 10  # body fits refined from at most this many starts (the best as they stand)
+DOOR_MEMO_SIZE = 64
+_DOOR_MEMO: OrderedDict[tuple, tuple[tuple[BodyView, ...], tuple[float, float]]] = OrderedDict()
 LEVER = 0.3  # metres: a yaw error counts as this lever's displacement (about an appliance's depth)
 
 
@@ -543,11 +547,29 @@ def fuse_body_views(
     return fit if fit.cost <= start.cost else start
 
 
-def door_for(cls: str, views: list[BodyView], pose: np.ndarray) -> tuple[float, float]:
+def door_for(cls: str, views: Sequence[BodyView], pose: np.ndarray) -> tuple[float, float]:
     """The door angle that lets ``pose`` explain ``views`` best, and how well it does then (as
-    ``BodyFit.cost``): a 9-step search, then a few Gauss-Newton steps of the angle alone."""
-    model = appliance_model(cls)
+    ``BodyFit.cost``): a 9-step search, then a few Gauss-Newton steps of the angle alone.
+
+    Remembered for the last ``DOOR_MEMO_SIZE`` (views, pose): a scan's merge asks it again of the
+    same views and pose (``better_fixture``, then ``refresh_parts``), and a fixture kept from one scan
+    to the next is asked again of its own views.
+    """
+    views = tuple(views)
     pose = np.asarray(pose, float)
+    key = (cls, tuple(map(id, views)), pose.tobytes())
+    hit = _DOOR_MEMO.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], views)):  # the very views (ids may be reused)
+        return hit[1]
+    out = _door_search(cls, list(views), pose)
+    _DOOR_MEMO[key] = (views, out)  # holding the views keeps their ids from being reused meanwhile
+    while len(_DOOR_MEMO) > DOOR_MEMO_SIZE:
+        _DOOR_MEMO.popitem(last=False)
+    return out
+
+
+def _door_search(cls: str, views: list[BodyView], pose: np.ndarray) -> tuple[float, float]:
+    model = appliance_model(cls)
     doors = np.linspace(0.0, model.open_limit, 9)
     kw = {"iters": 0, "box_weight": FINE_BOX_WEIGHT}
     coarse = refine_bodies(model, views, np.repeat(pose[None], len(doors), 0), doors, **kw)  # type: ignore[arg-type]
@@ -567,7 +589,7 @@ def door_for(cls: str, views: list[BodyView], pose: np.ndarray) -> tuple[float, 
     return (door, f.cost) if f.cost <= coarse[i].cost else (float(doors[i]), coarse[i].cost)
 
 
-def pose_cost(cls: str, views: list[BodyView], pose: np.ndarray) -> float:
+def pose_cost(cls: str, views: Sequence[BodyView], pose: np.ndarray) -> float:
     """How well ``pose`` explains ``views`` (as ``BodyFit.cost``), the door at its best angle."""
     return door_for(cls, views, pose)[1]
 

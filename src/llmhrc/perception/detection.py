@@ -44,3 +44,8 @@ class Detector(ABC):
     @abstractmethod
     def detect(self, frame: CameraFrame) -> list[Detection]:
         """Detections in ``frame`` (a ``robot.CameraFrame``); an empty list when nothing is found."""
+
+    def for_rescan(self) -> Detector:
+        """The detector for a scan of objects already found (a sub-task's rescan, which keeps an
+        object it does not see where it was): this one, unless a cheaper pass does as well."""
+        return self

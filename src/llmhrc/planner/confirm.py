@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable
+from functools import lru_cache
 
 import numpy as np
 
@@ -267,8 +268,9 @@ def unasked_power(command: str, understood: Understood) -> str | None:
     return None
 
 
+@lru_cache(maxsize=256)
 def similarity(command: str, sentence: str) -> float:
-    """Cosine of the two sentences' MiniLM embeddings."""
+    """Cosine of the two sentences' MiniLM embeddings (remembered: a task's trials share their command)."""
     from llmhrc.planner.embedding import default_embedder
 
     e = default_embedder().embed([command, sentence])

@@ -126,10 +126,12 @@ class ScanPerceiver:
 
     def scene(self, robot: Robot, focus: Sequence[str] = ()) -> Scene:
         """A head scan; with ``focus`` (labels of this command's objects), only the scan's views that
-        take in where they were last seen (what the rest showed is kept as it was)."""
+        take in where they were last seen (what the rest showed is kept as it was), with the
+        detector's rescan pass (``Detector.for_rescan``)."""
         spots = [s for n in focus if n in self.known for s in _spots(self.known[n], self.known)]
         offsets = views_of(robot, spots, self.offsets) if spots else self.offsets
-        result = scan_scene(robot, self.detector, offsets=offsets)
+        detector = self.detector.for_rescan() if spots else self.detector
+        result = scan_scene(robot, detector, offsets=offsets)
         self._before = dict(self.known)
         self.refresh_from(result)
         return to_scene(self.known)

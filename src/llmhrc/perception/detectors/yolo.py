@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import copy
 import os
 from pathlib import Path
 
@@ -110,6 +111,17 @@ class YoloOnnxDetector(Detector):
             self.classes = all_classes()
         self.conf, self.iou = conf, iou
         self.tiles = tiles
+        self._untiled: YoloOnnxDetector | None = None
+
+    def for_rescan(self) -> YoloOnnxDetector:
+        """Without the tiles (one inference a frame, not ten): the tiles find far, small objects,
+        which the first scan did; a rescan that misses one keeps it where it was."""
+        if not self.tiles:
+            return self
+        if self._untiled is None:
+            self._untiled = copy.copy(self)  # the same onnxruntime session
+            self._untiled.tiles = False
+        return self._untiled
 
     def detect_rgb(self, rgb: np.ndarray) -> list[Detection]:
         dets = self._detect_once(rgb)

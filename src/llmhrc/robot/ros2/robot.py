@@ -463,10 +463,11 @@ class Ros2Robot(HsrMotions):
             self._active = []  # the new goals preempt the last step's
         try:
             handles = self._send(goals)
-        except RobotLinkError:
+        except RobotLinkError as e:
             self._hold_still()
-            if self.link.alive():
-                raise
+            lost = self.link.alive()
+            if lost:  # why the goal went unanswered
+                raise RobotLinkError(lost) from e
             return
         self._q_cmd = q
         waits = [self.link.result_future(h)[1] for h in handles.values()]
