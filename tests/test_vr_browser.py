@@ -333,11 +333,6 @@ def _replay(page, session, demo: str, seed: int) -> None:
     raise AssertionError(f"the {demo} demonstration did not end within 240 s")
 
 
-@pytest.mark.skipif(
-    not os.environ.get("LLMHRC_VR_E2E"),
-    reason="the whole VR demonstration and roast_apple (~2 min; beside the ROS tests it can end asking for help): "
-    "LLMHRC_VR_E2E=1",
-)
 def test_an_oven_opening_taught_through_the_vr_controller_is_saved_and_roast_apple_succeeds_with_it(tab, tmp_path):
     page = _with_headset(tab.page)
     with _serve("roast_apple", tmp_path / "served") as (url, session):

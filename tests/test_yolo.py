@@ -76,7 +76,7 @@ def test_a_bottle_inside_the_storage_box_is_detected(seed):
     assert len(inside) == 1
 
 
-def test_the_first_scan_is_tiled_and_a_sub_tasks_rescan_runs_one_inference_a_frame():
+def test_the_first_scan_is_tiled_and_a_rescan_tiles_only_where_its_sub_tasks_objects_are():
     from llmhrc.robot.sim.tasks import TASKS
     from llmhrc.runtime.perceive import ScanPerceiver
 
@@ -99,7 +99,11 @@ def test_the_first_scan_is_tiled_and_a_sub_tasks_rescan_runs_one_inference_a_fra
         assert len(runs) == 10 * frames and "apple" in first
         runs.clear()
         again = perceiver.scene(robot, focus=["apple"])
-        assert len(runs) == len(perceiver.last.frames) >= 1  # no tiles: objects found before are kept
-        assert set(again.names()) == set(first.names())
-        assert np.linalg.norm(np.subtract(again.get("apple").p, first.get("apple").p)) < 0.02
-    assert tiled.tiles and tiled.for_rescan() is tiled.for_rescan() and not tiled.for_rescan().tiles
+        n = len(perceiver.last.frames)
+        assert n <= len(runs) <= 2 * n  # the frame, and the one or two crops that take in the apple
+        assert set(again.names()) == set(first.names())  # what it did not see is where it was
+        assert np.linalg.norm(np.subtract(again.get("apple").p, first.get("apple").p)) < 0.01
+        runs.clear()
+        perceiver.scene(robot)  # a rescan of no object in particular: the frames alone
+        assert len(runs) == len(perceiver.last.frames)
+    assert tiled.tiles and not tiled.for_rescan().tiles and tiled.for_rescan().session is tiled.session

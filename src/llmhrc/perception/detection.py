@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +46,8 @@ class Detector(ABC):
     def detect(self, frame: CameraFrame) -> list[Detection]:
         """Detections in ``frame`` (a ``robot.CameraFrame``); an empty list when nothing is found."""
 
-    def for_rescan(self) -> Detector:
-        """The detector for a scan of objects already found (a sub-task's rescan, which keeps an
-        object it does not see where it was): this one, unless a cheaper pass does as well."""
+    def for_rescan(self, where: Sequence[np.ndarray] = ()) -> Detector:
+        """The detector for a scan of objects already found (a rescan keeps an object it does not see
+        where it was), to see well at ``where`` (world points: the objects a sub-task works on): this
+        one, unless a cheaper pass does as well."""
         return self

@@ -126,11 +126,13 @@ class ScanPerceiver:
 
     def scene(self, robot: Robot, focus: Sequence[str] = ()) -> Scene:
         """A head scan; with ``focus`` (labels of this command's objects), only the scan's views that
-        take in where they were last seen (what the rest showed is kept as it was), with the
-        detector's rescan pass (``Detector.for_rescan``)."""
+        take in where they were last seen (what the rest showed is kept as it was). Every scan
+        after the command's first uses the detector's rescan pass (``Detector.for_rescan``), which
+        sees the focus as well as the first scan did: what it does not see stays where it was."""
         spots = [s for n in focus if n in self.known for s in _spots(self.known[n], self.known)]
         offsets = views_of(robot, spots, self.offsets) if spots else self.offsets
-        detector = self.detector.for_rescan() if spots else self.detector
+        # the command's first scan sees everything as well as it can; the later ones what they work on
+        detector = self.detector.for_rescan(spots) if self.known else self.detector
         result = scan_scene(robot, detector, offsets=offsets)
         self._before = dict(self.known)
         self.refresh_from(result)

@@ -48,6 +48,8 @@ from llmhrc.teleop.scripted import ScriptedDemonstrator
 
 CLOSE_OVEN_TEACH_DOOR_DEG = 72.0  # the oven door is left this far open for teaching close_oven
 DEMONSTRATORS = ("scripted", "keyboard")
+PERSON_MAX_S = 600.0  # robot seconds a person's demonstration may take before it is given up
+SCRIPTED_MAX_S = 180.0
 
 
 @dataclass(frozen=True)
@@ -258,7 +260,7 @@ def teach(
     demonstrator: str | Teleoperator = "scripted",
     force: bool = False,
     rate_hz: float = DEFAULT_RATE_HZ,
-    max_seconds: float = 180.0,
+    max_seconds: float | None = None,
     config: SimConfig | None = None,
     on_event: Callable[[str], None] | None = None,
     robot: Robot | None = None,
@@ -306,7 +308,7 @@ def _teach(
     demonstrator: str | Teleoperator,
     force: bool,
     rate_hz: float,
-    max_seconds: float,
+    max_seconds: float | None,
     on_event: Callable[[str], None] | None,
 ) -> TeachReport:
     task_id = task.id
@@ -423,7 +425,7 @@ def record_demonstration(
     scene: Callable[[], Scene],
     *,
     rate_hz: float = DEFAULT_RATE_HZ,
-    max_seconds: float = 180.0,
+    max_seconds: float | None = None,
     realtime: bool | None = None,
     say: Callable[[str], None] = lambda _m: None,
 ) -> tuple[Demonstration, list[tuple[float, Scene]]]:
@@ -439,6 +441,8 @@ def record_demonstration(
     scenes: list[tuple[float, Scene]] = []
     person = not isinstance(teleop, ScriptedDemonstrator)
     realtime = person if realtime is None else realtime
+    if max_seconds is None:  # a person in VR or at a joystick takes longer than the script
+        max_seconds = PERSON_MAX_S if person else SCRIPTED_MAX_S
     last_status = [-1.0]
 
     def on_tick(st: TeleopState, _cmd: TeleopCommand) -> None:

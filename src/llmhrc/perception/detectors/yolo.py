@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import copy
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,12 @@ def letterbox(rgb: np.ndarray, imgsz: int) -> tuple[np.ndarray, float, tuple[int
     return canvas, s, (px, py)
 
 
+def tile_origins(w: int, h: int) -> list[tuple[int, int]]:
+    """Top-left corners of the 3 x 3 half-size crops of a ``w`` x ``h`` frame, overlapping by half."""
+    th, tw = h // 2, w // 2
+    return [(x0, y0) for y0 in (0, th // 2, th) for x0 in (0, tw // 2, tw)]
+
+
 class YoloOnnxDetector(Detector):
     """A YOLO model in ONNX format.
 
@@ -111,34 +118,56 @@ class YoloOnnxDetector(Detector):
             self.classes = all_classes()
         self.conf, self.iou = conf, iou
         self.tiles = tiles
-        self._untiled: YoloOnnxDetector | None = None
+        self.tile_at: tuple[np.ndarray, ...] = ()  # without ``tiles``: tile only where these points are
 
-    def for_rescan(self) -> YoloOnnxDetector:
-        """Without the tiles (one inference a frame, not ten): the tiles find far, small objects,
-        which the first scan did; a rescan that misses one keeps it where it was."""
+    def for_rescan(self, where: Sequence[np.ndarray] = ()) -> YoloOnnxDetector:
+        """The whole frame, and of the tiles only those that take in ``where`` (world points): the
+        tiles find far, small objects, which the first scan did, and a rescan that misses one keeps
+        it where it was; what the sub-task works on is still seen at the tiles' resolution."""
         if not self.tiles:
             return self
-        if self._untiled is None:
-            self._untiled = copy.copy(self)  # the same onnxruntime session
-            self._untiled.tiles = False
-        return self._untiled
+        out = copy.copy(self)  # the same onnxruntime session
+        out.tiles, out.tile_at = False, tuple(np.asarray(p, float)[:3] for p in where)
+        return out
 
-    def detect_rgb(self, rgb: np.ndarray) -> list[Detection]:
+    def detect_rgb(self, rgb: np.ndarray, tiles: Sequence[tuple[int, int]] | None = None) -> list[Detection]:
+        """Detections in ``rgb``: the whole frame, and the crops at ``tiles`` (their top-left corners
+        among ``tile_origins``; None: all of them, if the detector tiles)."""
         dets = self._detect_once(rgb)
-        if not self.tiles:
-            return dets
         h, w = rgb.shape[:2]
+        if tiles is None:
+            tiles = tile_origins(w, h) if self.tiles else ()
+        if not tiles:
+            return dets
         th, tw = h // 2, w // 2
-        for y0 in (0, th // 2, th):
-            for x0 in (0, tw // 2, tw):
-                for d in self._detect_once(rgb[y0 : y0 + th, x0 : x0 + tw]):
-                    x1, y1, x2, y2 = d.box
-                    # a box cut by an inner edge of the crop is part of something the frame sees whole
-                    cut = (x1 <= 1 and x0 > 0) or (y1 <= 1 and y0 > 0)
-                    cut |= (x2 >= tw - 1 and x0 + tw < w) or (y2 >= th - 1 and y0 + th < h)
-                    if not cut:
-                        dets.append(Detection(d.cls, (x1 + x0, y1 + y0, x2 + x0, y2 + y0), d.score))
+        for x0, y0 in tiles:
+            for d in self._detect_once(rgb[y0 : y0 + th, x0 : x0 + tw]):
+                x1, y1, x2, y2 = d.box
+                # a box cut by an inner edge of the crop is part of something the frame sees whole
+                cut = (x1 <= 1 and x0 > 0) or (y1 <= 1 and y0 > 0)
+                cut |= (x2 >= tw - 1 and x0 + tw < w) or (y2 >= th - 1 and y0 + th < h)
+                if not cut:
+                    dets.append(Detection(d.cls, (x1 + x0, y1 + y0, x2 + x0, y2 + y0), d.score))
         return _merge(dets, self.iou)
+
+    def _tiles_at(self, frame: CameraFrame) -> list[tuple[int, int]]:
+        """The tiles whose middle half takes in one of ``tile_at`` as ``frame`` sees it (a point near
+        a crop's edge is in the middle of its neighbour: the crops overlap by half)."""
+        h, w = frame.rgb.shape[:2]
+        th, tw = h // 2, w // 2
+        out: list[tuple[int, int]] = []
+        T = np.linalg.inv(frame.T_cw)
+        for p in self.tile_at:
+            c = T[:3, :3] @ p + T[:3, 3]
+            if c[2] <= 0.05:
+                continue  # behind the camera
+            u, v = (frame.K @ (c / c[2]))[:2]
+            if not (0 <= u < w and 0 <= v < h):
+                continue
+            best = min(tile_origins(w, h), key=lambda o: (u - o[0] - tw / 2) ** 2 + (v - o[1] - th / 2) ** 2)
+            if best not in out:
+                out.append(best)
+        return out
 
     def _detect_once(self, rgb: np.ndarray) -> list[Detection]:
         img, s, (px, py) = letterbox(rgb, self.imgsz)
@@ -170,4 +199,4 @@ class YoloOnnxDetector(Detector):
         return sorted(dets, key=lambda d: -d.score)
 
     def detect(self, frame: CameraFrame) -> list[Detection]:
-        return self.detect_rgb(frame.rgb)
+        return self.detect_rgb(frame.rgb, None if self.tiles or not self.tile_at else self._tiles_at(frame))
