@@ -18,6 +18,15 @@ def to_world(p_c: np.ndarray, T_cw: np.ndarray) -> np.ndarray:
     return T_cw[:3, :3] @ p_c + T_cw[:3, 3]
 
 
+def project(pts_w: np.ndarray, K: np.ndarray, T_cw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 1 and 2 backwards: world points (N, 3) to pixels ``u``, ``v`` and camera depth ``z`` (N,
+    each; a point behind the camera has ``z`` ≤ 0 and pixels that mean nothing)."""
+    T_wc = np.linalg.inv(T_cw)
+    q = np.asarray(pts_w, float).reshape(-1, 3) @ T_wc[:3, :3].T + T_wc[:3, 3]
+    z = np.maximum(q[:, 2], 1e-9)
+    return K[0, 0] * q[:, 0] / z + K[0, 2], K[1, 1] * q[:, 1] / z + K[1, 2], q[:, 2]
+
+
 def robust_depth(
     depth: np.ndarray,
     box: tuple[float, float, float, float],

@@ -142,6 +142,8 @@ class StreamsStereo(Protocol):
 class StepsWhileHeld(Protocol):
     """Goes on while a pause holds it: the head turns (a person in VR looks around), the rest holds."""
 
+    control_dt: float  # seconds a held step stands for
+
     def step_held(self, head: tuple[float, float] | None = None) -> None: ...
 
 

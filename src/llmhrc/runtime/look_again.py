@@ -30,6 +30,7 @@ import numpy as np
 from llmhrc.core import Scene, SceneObject
 from llmhrc.core.camera import CameraFrame
 from llmhrc.core.catalog import GRASPABLES, TABLE_HEIGHT, Kind, kind_of
+from llmhrc.perception.geometry import project
 from llmhrc.perception.pipeline import Percept, perceive_frame
 from llmhrc.perception.tracking import FAR_RANGE, TRACK_RADIUS
 from llmhrc.planner.needs import Shortfall, needed_counts, shortfalls
@@ -165,12 +166,9 @@ def table_samples(robot: Robot, scene: Scene) -> np.ndarray:
 
 
 def _in_frame(frame: CameraFrame, pts: np.ndarray) -> np.ndarray:
-    T_wc = np.linalg.inv(frame.T_cw)
-    q = pts @ T_wc[:3, :3].T + T_wc[:3, 3]
-    z = np.maximum(q[:, 2], 1e-9)
-    u, v = frame.K[0, 0] * q[:, 0] / z + frame.K[0, 2], frame.K[1, 1] * q[:, 1] / z + frame.K[1, 2]
+    u, v, z = project(pts, frame.K, frame.T_cw)
     h, w = frame.depth.shape[:2]
-    return (q[:, 2] > 0.05) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    return (z > 0.05) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
 
 
 def hidden_samples(samples: np.ndarray, frames: list[CameraFrame], boxes: list) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,6 @@ plans and, with the scripted demonstrator, teaches where the library falls short
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -407,8 +406,7 @@ class Session:
         driving = vr is not None and self.state in (State.TEACHING, State.PAUSED)
         msg = vr.feed(message) if driving and vr is not None else parse_vr_message(message)
         if msg.active:
-            look = msg.head if msg.tracked else None
-            self.stereo.touch(None if look is None else (math.radians(look[0]), math.radians(look[1])))
+            self.stereo.touch(msg.look if msg.tracked else None)
         return {"driving": driving, "frame": self.stereo.count}
 
     def teleop_lost(self, why: str = "the browser disconnected") -> None:

@@ -23,7 +23,6 @@ from llmhrc.runtime.session_views import jpeg
 
 IDLE_S = 2.0
 HEAD_FRESH_S = 0.5  # a head pose older than this (a lost headset or websocket) turns nothing
-HELD_DT = 0.01  # seconds per held control step (the robot's control step)
 MAX_HELD_STEPS = 5  # held steps per call at most, when the pause's thread was slow to call
 QUALITY = 70  # JPEG: a 1280 x 480 pair encodes and decodes in a few ms
 
@@ -81,7 +80,7 @@ class StereoView:
             self._held_at = None  # nobody in VR: the paused robot stays exactly as it is
             return
         self._held_at = now
-        steps = 1 if last is None else min(MAX_HELD_STEPS, max(1, round((now - last) / HELD_DT)))
+        steps = 1 if last is None else min(MAX_HELD_STEPS, max(1, round((now - last) / robot.control_dt)))
         for _ in range(steps):
             robot.step_held(self._head)
 

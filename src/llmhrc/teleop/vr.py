@@ -58,6 +58,11 @@ class VRMessage:
     scale: float | None = None
     seq: int | None = None
 
+    @property
+    def look(self) -> tuple[float, float] | None:
+        """Where the headset looks, as the robot's head pan and tilt in radians (None: not known)."""
+        return None if self.head is None else (math.radians(self.head[0]), math.radians(self.head[1]))
+
 
 def parse_vr_message(message: str | bytes | Mapping[str, object]) -> VRMessage:
     """Check one message from the headset page, e.g. ``{"active": true, "tracked": true, "head": [30, -20],
@@ -166,7 +171,6 @@ class VRTeleoperator:
             return replace(STILL, mark=mark, done=done)
         if self._grip_sent is None:  # entering VR changes nothing: the trigger acts once it moves
             self._grip_sent = self._trigger_command(m.trigger)
-        head = None if m.head is None else (math.radians(m.head[0]), math.radians(m.head[1]))
         position = rotation = None
         if m.grip and m.hand is not None:
             hand = np.asarray(m.hand, float)
@@ -188,7 +192,7 @@ class VRTeleoperator:
             done=done,
             position=position,  # type: ignore[arg-type]
             rotation=rotation,
-            head=head,  # type: ignore[arg-type]
+            head=m.look,
         )
 
     @staticmethod

@@ -13,6 +13,7 @@ import numpy as np
 from llmhrc.core.camera import CameraFrame
 from llmhrc.core.catalog import all_classes
 from llmhrc.perception.detection import Detection, Detector, WeightsError
+from llmhrc.perception.geometry import project
 
 
 def _nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> list[int]:
@@ -155,16 +156,12 @@ class YoloOnnxDetector(Detector):
         a crop's edge is in the middle of its neighbour: the crops overlap by half)."""
         h, w = frame.rgb.shape[:2]
         th, tw = h // 2, w // 2
+        origins = tile_origins(w, h)
         out: list[tuple[int, int]] = []
-        T = np.linalg.inv(frame.T_cw)
-        for p in self.tile_at:
-            c = T[:3, :3] @ p + T[:3, 3]
-            if c[2] <= 0.05:
-                continue  # behind the camera
-            u, v = (frame.K @ (c / c[2]))[:2]
-            if not (0 <= u < w and 0 <= v < h):
-                continue
-            best = min(tile_origins(w, h), key=lambda o: (u - o[0] - tw / 2) ** 2 + (v - o[1] - th / 2) ** 2)
+        for u, v, z in zip(*project(np.array(self.tile_at), frame.K, frame.T_cw)):
+            if z <= 0.05 or not (0 <= u < w and 0 <= v < h):
+                continue  # behind the camera, or out of the frame
+            best = min(origins, key=lambda o: (u - o[0] - tw / 2) ** 2 + (v - o[1] - th / 2) ** 2)
             if best not in out:
                 out.append(best)
         return out

@@ -144,7 +144,7 @@ class SimBridge:
             "info": n.create_publisher(CameraInfo, m.name(m.camera_info), qos),
             "state": n.create_publisher(String, STATE_TOPIC, QoSProfile(depth=1, reliability=rel)),
         }
-        if m.stereo_left and m.stereo_right:
+        if m.has_stereo:
             for key, name in (("stereo_l", m.stereo_left), ("stereo_r", m.stereo_right)):
                 self._pub[key] = n.create_publisher(Image, m.name(name), QoSProfile(depth=2, reliability=rel))
         self.stereo_sent = 0  # stereo pairs published

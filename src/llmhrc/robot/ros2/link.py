@@ -208,23 +208,23 @@ class Ros2Link:
         if k[0, 0] > 0 and k[1, 1] > 0:
             self._K = k
 
-    def _on_image(self, msg: Any, into: deque[Image]) -> None:
-        now = time.monotonic()
-        stamp = stamp_seconds(msg.header.stamp)
+    def _image(self, msg: Any, what: str) -> Image | None:
+        """``msg`` read back, with its arrival; None (and ``image_error`` says why) if it cannot be."""
+        now = time.monotonic()  # arrival, before the conversion
         try:
-            arr = image_array(msg)
+            return Image(stamp_seconds(msg.header.stamp), now, image_array(msg))
         except MessageError as e:
-            self._image_error = f"{msg.header.frame_id or 'camera'}: {e}"
+            self._image_error = f"{msg.header.frame_id or what}: {e}"
+            return None
+
+    def _on_image(self, msg: Any, into: deque[Image]) -> None:
+        img = self._image(msg, "camera")
+        if img is None:
             return
         with self._lock:
-            into.append(Image(stamp, now, arr))
+            into.append(img)
         for cb in self.on_image:
-            cb(into is self._rgb, stamp, now)
-
-    @property
-    def has_stereo(self) -> bool:
-        """The mapping names a stereo pair."""
-        return bool(self.mapping.stereo_left and self.mapping.stereo_right)
+            cb(into is self._rgb, img.stamp, img.wall)
 
     def watch_stereo(self, on_pair: Callable[[np.ndarray, np.ndarray], None] | None) -> None:
         """Call ``on_pair`` (on the link's thread) with each stereo pair of one stamp; None stops.
@@ -251,15 +251,13 @@ class Ros2Link:
                     for i, name in enumerate((m.stereo_left, m.stereo_right))
                 ]
 
-        if not self.has_stereo:
+        if not m.has_stereo:
             raise RobotLinkError("[robot.ros2] names no stereo pair (stereo_left and stereo_right)")
         self._on_executor(change)
 
     def _on_stereo_image(self, msg: Any, side: int) -> None:  # on the executor's thread
-        try:
-            img = Image(stamp_seconds(msg.header.stamp), time.monotonic(), image_array(msg))
-        except MessageError as e:
-            self._image_error = f"{msg.header.frame_id or 'stereo camera'}: {e}"
+        img = self._image(msg, "stereo camera")
+        if img is None:
             return
         other = self._stereo_last[1 - side]
         if other is not None and abs(other.stamp - img.stamp) <= STEREO_SYNC_S:

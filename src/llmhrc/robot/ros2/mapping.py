@@ -96,6 +96,11 @@ class Ros2Mapping:
         ns = self.namespace.strip("/")
         return f"/{ns}/{relative}" if ns else f"/{relative}"
 
+    @property
+    def has_stereo(self) -> bool:
+        """It names a stereo pair (both topics)."""
+        return bool(self.stereo_left and self.stereo_right)
+
     def joint(self, ours: str) -> str:
         return self.joints.get(ours, HSR_JOINTS[ours])
 

@@ -124,7 +124,7 @@ class Ros2Robot(HsrMotions):
         self.on_tick: list[Callable[[], None]] = []
         self.on_frame: list[Callable[[CameraFrame], None]] = []
         self.on_close: list[Callable[[], None]] = []  # after the link is closed (e.g. stop a bridge)
-        if self.link.has_stereo:  # robot.abilities.StreamsStereo only where the mapping names the pair
+        if self.link.mapping.has_stereo:  # robot.abilities.StreamsStereo only where the mapping names the pair
             self.on_stereo = _StereoListeners(self.link)
         self._active: list[Any] = []  # goal handles in flight
         self._active_lock = threading.Lock()
@@ -452,9 +452,7 @@ class Ros2Robot(HsrMotions):
         if self.stop_event.is_set():
             self._hold_still()
             return
-        lost = self.link.alive()
-        if lost:
-            raise RobotLinkError(lost)
+        self._raise_if_lost()
         q = q_cmd + dq
         goals: dict[str, list] = {"arm": [(duration, q[3:])]}
         if np.max(np.abs(dq[:3])) > 1e-6:
@@ -465,9 +463,7 @@ class Ros2Robot(HsrMotions):
             handles = self._send(goals)
         except RobotLinkError as e:
             self._hold_still()
-            lost = self.link.alive()
-            if lost:  # why the goal went unanswered
-                raise RobotLinkError(lost) from e
+            self._raise_if_lost(e)  # why the goal went unanswered
             return
         self._q_cmd = q
         waits = [self.link.result_future(h)[1] for h in handles.values()]
@@ -476,11 +472,15 @@ class Ros2Robot(HsrMotions):
             if self.stop_event.is_set():
                 self._hold_still()
                 return
-            lost = self.link.alive()
-            if lost:
-                raise RobotLinkError(lost)
+            self._raise_if_lost()
             self._tick()
             time.sleep(POLL_S)
+
+    def _raise_if_lost(self, cause: Exception | None = None) -> None:
+        """``RobotLinkError`` with the reason, if the robot stopped answering."""
+        lost = self.link.alive()
+        if lost:
+            raise RobotLinkError(lost) from cause
 
     def _blocked_by(self) -> list[str]:
         return []  # a real robot's contacts are not known here

@@ -678,10 +678,9 @@ class HsrMotions:
     def point_head(self, pan: float, tilt: float) -> tuple[float, float]:
         """Start turning the head to ``pan``, ``tilt`` (radians; clipped to its limits) without waiting
         (teleoperation: a person's head in VR); returns what was commanded."""
-        pj, tj = hsr_model.JOINTS["head_pan"], hsr_model.JOINTS["head_tilt"]
         if not (np.isfinite(pan) and np.isfinite(tilt)):
             raise InvalidArgumentError(f"point_head({pan}, {tilt}): pan and tilt must be finite radians")
-        pan, tilt = float(np.clip(pan, pj.lower, pj.upper)), float(np.clip(tilt, tj.lower, tj.upper))
+        pan, tilt = head_within_limits(pan, tilt)
         self.gaze = None
         self._command_head(pan, tilt)
         return pan, tilt
@@ -705,6 +704,12 @@ class HsrMotions:
         if not res.ok:
             return res
         return MotionResult.success(f"pan {np.degrees(pan):.0f} deg, tilt {np.degrees(tilt):.0f} deg", self.time - t0)
+
+
+def head_within_limits(pan: float, tilt: float) -> tuple[float, float]:
+    """``pan`` and ``tilt`` (radians) clipped to the head's joint limits."""
+    pj, tj = hsr_model.JOINTS["head_pan"], hsr_model.JOINTS["head_tilt"]
+    return float(np.clip(pan, pj.lower, pj.upper)), float(np.clip(tilt, tj.lower, tj.upper))
 
 
 def _interpolate(a: Pose, b: Pose, s: float) -> Pose:

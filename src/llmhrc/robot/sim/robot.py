@@ -21,7 +21,7 @@ from llmhrc.core.plan import GRIPPER_COMMANDS, GRIPPER_MAX_WIDTH
 from llmhrc.robot.sim import hsr_model, kitchen
 from llmhrc.robot.sim.camera import HeadCamera, StereoCamera
 from llmhrc.robot.sim.ik import WholeBodyIK
-from llmhrc.robot.sim.motions import MAX_MOTION_S, HsrMotions
+from llmhrc.robot.sim.motions import MAX_MOTION_S, HsrMotions, head_within_limits
 from llmhrc.robot.sim.world import World
 from llmhrc.robot.targets import Held, Target
 
@@ -212,8 +212,7 @@ class SimHSR(HsrMotions):
             self._held_q = self.q()
             self._set_arm_targets(self._held_q)
         if head is not None:
-            pj, tj = hsr_model.JOINTS["head_pan"], hsr_model.JOINTS["head_tilt"]
-            self._command_head(float(np.clip(head[0], pj.lower, pj.upper)), float(np.clip(head[1], tj.lower, tj.upper)))
+            self._command_head(*head_within_limits(*head))
         self.world.step(STEPS_PER_TICK)
         self._tick += 1
         self._stream_stereo()
@@ -513,8 +512,4 @@ class SimHSR(HsrMotions):
 
     def _aim_head(self, p: np.ndarray) -> None:
         """Start turning the head towards ``p`` (clipped to its limits) without waiting."""
-        w = self.world
-        pan, tilt = self._head_angles(p)
-        for n, v in (("head_pan", pan), ("head_tilt", tilt)):
-            j = hsr_model.JOINTS[n]
-            w.data.ctrl[w.act[n]] = float(np.clip(v, j.lower, j.upper))
+        self._command_head(*head_within_limits(*self._head_angles(p)))
